@@ -1,0 +1,29 @@
+"""flexlink: two-stage (DC motor + piezoelectric actuator) control of single-link flexible manipulators."""
+
+from flexlink.control.controller import Command, Measurement, TwoStageController
+from flexlink.control.paper import paper_controller, paper_controller_parameters
+from flexlink.control.supervisor import Stage
+from flexlink.model.identified import IdentifiedLink, IdentifiedMode, paper_identified_link
+from flexlink.model.plant import FlexibleLinkPlant, ModalLink, MotorParameters
+from flexlink.model.platform import paper_platform, plant_from_identified
+from flexlink.sim.result import SimulationResult
+from flexlink.sim.simulator import simulate
+
+__all__ = [
+    "Command",
+    "FlexibleLinkPlant",
+    "IdentifiedLink",
+    "IdentifiedMode",
+    "Measurement",
+    "ModalLink",
+    "MotorParameters",
+    "SimulationResult",
+    "Stage",
+    "TwoStageController",
+    "paper_controller",
+    "paper_controller_parameters",
+    "paper_identified_link",
+    "paper_platform",
+    "plant_from_identified",
+    "simulate",
+]

@@ -1,0 +1,108 @@
+"""The sampled-data loop: the rig between samples, the controller at each sample."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+
+from flexlink.control.controller import Measurement, TwoStageController
+from flexlink.model.plant import FlexibleLinkPlant
+from flexlink.sim.result import SimulationResult
+from flexlink.sim.stepper import STUCK, HybridStepper
+
+SetPoints = float | Sequence[tuple[float, float]]
+
+
+def normalise_setpoints(reference: SetPoints) -> list[tuple[float, float]]:
+    """``0.5`` or ``[(t0, r0), (t1, r1), ...]`` -> sorted ``[(time_s, theta_t_rad)]``."""
+    if isinstance(reference, int | float):
+        pairs = [(0.0, float(reference))]
+    else:
+        try:
+            pairs = [(float(t), float(r)) for t, r in reference]
+        except (TypeError, ValueError) as exc:
+            raise ValueError(
+                f"reference must be an angle in rad or a list of (time_s, angle_rad) pairs, got {reference!r}"
+            ) from exc
+    if not pairs:
+        raise ValueError("reference needs at least one (time_s, angle_rad) set-point")
+    for t, r in pairs:
+        if not (math.isfinite(t) and math.isfinite(r)) or t < 0:
+            raise ValueError(f"set-point ({t}, {r}) must have a finite time >= 0 s and a finite angle in rad")
+    return sorted(pairs)
+
+
+def simulate(
+    plant: FlexibleLinkPlant,
+    controller: TwoStageController,
+    reference: SetPoints,
+    duration_s: float,
+    x0: np.ndarray | None = None,
+    stepper: HybridStepper | None = None,
+) -> SimulationResult:
+    """Run ``controller`` against ``plant`` for ``duration_s``.
+
+    Sensors are sampled at ``t_k = k Ts``; the command computed from them is held over
+    ``[t_k, t_k+1)`` (zero-order hold, no computation delay). The strain reading sees
+    the PEA voltage in force when it is sampled (the previous command). The vibrometer
+    is aimed at the current set-point: its reading is valid while the tip angle is
+    within ``plant.vibrometer_window_rad`` of it.
+    """
+    if not (math.isfinite(duration_s) and duration_s > 0):
+        raise ValueError(f"duration_s must be a positive number of seconds, got {duration_s!r}")
+    setpoints = normalise_setpoints(reference)
+    ts = controller.sample_time_s
+    if stepper is None:
+        stepper = HybridStepper(plant, ts)
+    elif stepper.sample_time_s != ts or stepper.plant is not plant:
+        raise ValueError("stepper was built for another plant or sample time")
+    n_samples = round(duration_s / ts) + 1
+    x = np.zeros(plant.n_states) if x0 is None else np.array(x0, dtype=float)
+    if x.shape != (plant.n_states,):
+        raise ValueError(f"x0 must have {plant.n_states} entries, got {x.shape}")
+    c_out, d_out = plant.output_matrices()
+    window = plant.vibrometer_window_rad
+
+    rec = {name: np.zeros(n_samples) for name in ("theta_m", "theta_t", "gamma_coup", "v_tip", "V_m", "V_p", "ref")}
+    valid = np.zeros(n_samples, dtype=bool)
+    brake = np.zeros(n_samples, dtype=bool)
+    stage = np.zeros(n_samples, dtype=np.int8)
+    regime = STUCK
+    next_sp = 0
+    aim = setpoints[0][1]
+    V_p_applied = 0.0
+    for k in range(n_samples):
+        t = k * ts
+        while next_sp < len(setpoints) and setpoints[next_sp][0] <= t + 1e-12:
+            aim = setpoints[next_sp][1]
+            controller.set_reference(aim)
+            next_sp += 1
+        theta_m, gamma_coup, theta_t, v_tip = c_out @ x + d_out[:, 1] * V_p_applied
+        ok = abs(theta_t - aim) <= window
+        cmd = controller.step(Measurement(theta_m, gamma_coup, v_tip if ok else 0.0, ok))
+        rec["theta_m"][k], rec["theta_t"][k], rec["gamma_coup"][k], rec["v_tip"][k] = (
+            theta_m,
+            theta_t,
+            gamma_coup,
+            v_tip,
+        )
+        rec["V_m"][k], rec["V_p"][k], rec["ref"][k] = cmd.V_m, cmd.V_p, aim
+        valid[k], brake[k], stage[k] = ok, cmd.brake, cmd.stage
+        x, regime = stepper.advance(x, regime, cmd.V_m, cmd.V_p, cmd.brake)
+        V_p_applied = cmd.V_p
+    return SimulationResult(
+        t=np.arange(n_samples) * ts,
+        theta_m=rec["theta_m"],
+        theta_t=rec["theta_t"],
+        gamma_coup=rec["gamma_coup"],
+        v_tip=rec["v_tip"],
+        v_tip_valid=valid,
+        V_m=rec["V_m"],
+        V_p=rec["V_p"],
+        brake=brake,
+        stage=stage,
+        reference=rec["ref"],
+        sample_time_s=ts,
+    )

@@ -1,0 +1,126 @@
+"""Exact inter-sample propagation of the rig through stick-slip and the brake.
+
+Between two samples the inputs are held (zero-order hold). In each motor regime the
+plant is linear (``FlexibleLinkPlant.matrices``): slipping in direction ``d`` with the
+constant friction torque ``d Gamma_c``, or locked (stuck or braked). Within a regime
+the state is advanced with matrix exponentials, so the linear part is exact.
+
+Regime changes (slip -> stick when ``omega_m`` reaches zero, stick -> slip when the
+drive torque ``n K_m V_m - Gamma_coup`` leaves the static band) are located by a
+binary search on a dyadic grid of the sample: the propagators ``Phi(Ts / 2^k)``,
+``k = 0..levels`` are precomputed, and an event is bracketed to ``Ts / 2^levels``
+(about 1 ns at 1 ms). With zero friction no event is ever searched and each sample
+is one exact ZOH step, identical to the linear discretisation.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.linalg import expm
+
+from flexlink.model.plant import FlexibleLinkPlant
+
+STUCK = 0
+
+
+def dyadic_propagators(a: np.ndarray, b: np.ndarray, dt: float, levels: int) -> tuple[np.ndarray, np.ndarray]:
+    """ZOH propagators ``(Phi_k, Gamma_k)`` over ``dt / 2^k`` for ``k = 0..levels``."""
+    n, m = b.shape
+    aug = np.zeros((n + m, n + m))
+    aug[:n, :n] = a
+    aug[:n, n:] = b
+    phis = np.empty((levels + 1, n, n))
+    gams = np.empty((levels + 1, n, m))
+    for k in range(levels + 1):
+        e = expm(aug * (dt / 2**k))
+        phis[k] = e[:n, :n]
+        gams[k] = e[:n, n:]
+    return phis, gams
+
+
+@dataclass(frozen=True)
+class HybridStepper:
+    """Advances the rig by one sample; holds only precomputed matrices (no state)."""
+
+    plant: FlexibleLinkPlant
+    sample_time_s: float
+    levels: int = 20
+
+    def __post_init__(self) -> None:
+        if not self.sample_time_s > 0:
+            raise ValueError(f"sample_time_s must be positive, got {self.sample_time_s!r}")
+        slip = dyadic_propagators(*self.plant.matrices(locked=False), self.sample_time_s, self.levels)
+        locked = dyadic_propagators(*self.plant.matrices(locked=True), self.sample_time_s, self.levels)
+        object.__setattr__(self, "_slip", slip)
+        object.__setattr__(self, "_locked", locked)
+        object.__setattr__(self, "_coupling", np.asarray(self.plant.link.coupling_N_m))
+
+    @property
+    def frictionless(self) -> bool:
+        return self.plant.motor.coulomb_friction_N_m == 0.0 and self.plant.motor.breakaway_N_m == 0.0
+
+    def drive_torque(self, x: np.ndarray, V_m: float) -> float:
+        """``n K_m V_m - Gamma_coup`` [N m]: what friction must hold while stuck."""
+        return self.plant.motor.nKm_N_m_per_V * V_m - float(self._coupling @ x[2::2])
+
+    def advance(self, x: np.ndarray, regime: int, V_m: float, V_p: float, braked: bool) -> tuple[np.ndarray, int]:
+        """One sample from ``x``. ``regime`` is 0 (stuck) or +/-1 (slipping direction).
+
+        Voltages are saturated at the drive limits here, as the amplifiers would.
+        Returns the new state and regime.
+        """
+        mot = self.plant.motor
+        V_m = min(max(V_m, -mot.V_m_max), mot.V_m_max)
+        V_p = min(max(V_p, -self.plant.V_p_max), self.plant.V_p_max)
+        if braked:
+            x = x.copy()
+            x[1] = 0.0
+            phi, gam = self._locked
+            return phi[0] @ x + gam[0] @ np.array([V_m, V_p, 0.0]), STUCK
+        if self.frictionless:
+            phi, gam = self._slip
+            return phi[0] @ x + gam[0] @ np.array([V_m, V_p, 0.0]), 1 if x[1] >= 0 else -1
+        if regime == STUCK or x[1] == 0.0:
+            regime = self._leave_rest(x, V_m)
+            if regime == STUCK and x[1] != 0.0:
+                x = x.copy()
+                x[1] = 0.0
+        return self._advance_with_events(x, regime, V_m, V_p)
+
+    def _leave_rest(self, x: np.ndarray, V_m: float) -> int:
+        torque = self.drive_torque(x, V_m)
+        if abs(torque) > self.plant.motor.breakaway_N_m:
+            return 1 if torque > 0 else -1
+        return STUCK
+
+    def _advance_with_events(self, x: np.ndarray, regime: int, V_m: float, V_p: float) -> tuple[np.ndarray, int]:
+        full = 1 << self.levels
+        fc = self.plant.motor.coulomb_friction_N_m
+        fs = self.plant.motor.breakaway_N_m
+        j = 0
+        cap = full
+        while j < full:
+            size = min(cap, (j & -j) or full)
+            k = self.levels - size.bit_length() + 1
+            phi, gam = self._locked if regime == STUCK else self._slip
+            u = np.array([V_m, V_p, regime * fc])
+            x_try = phi[k] @ x + gam[k] @ u
+            if regime == STUCK:
+                event = abs(self.drive_torque(x_try, V_m)) > fs
+            else:
+                event = x_try[1] * regime <= 0.0
+            if not event:
+                x, j = x_try, j + size
+                continue
+            if size > 1:
+                cap = size // 2
+                continue
+            x, j, cap = x_try, j + 1, full
+            if regime == STUCK:
+                regime = 1 if self.drive_torque(x, V_m) > 0 else -1
+            else:
+                x[1] = 0.0
+                regime = self._leave_rest(x, V_m)
+        return x, regime
