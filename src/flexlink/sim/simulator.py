@@ -3,7 +3,10 @@
 from __future__ import annotations
 
 import math
+from collections import deque
 from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 
@@ -13,6 +16,27 @@ from flexlink.sim.result import SimulationResult
 from flexlink.sim.stepper import STUCK, HybridStepper
 
 SetPoints = float | Sequence[tuple[float, float]]
+
+
+class SensorModel(Protocol):
+    """Turns the rig's true outputs at a sample into what the controller reads."""
+
+    def measure(
+        self, k: int, theta_m: float, gamma_coup: float, theta_t: float, v_tip: float, aim_rad: float
+    ) -> Measurement: ...
+
+
+@dataclass(frozen=True)
+class IdealSensors:
+    """Exact readings; the vibrometer sees the tip within ``window_rad`` of its aim."""
+
+    window_rad: float
+
+    def measure(
+        self, k: int, theta_m: float, gamma_coup: float, theta_t: float, v_tip: float, aim_rad: float
+    ) -> Measurement:
+        ok = abs(theta_t - aim_rad) <= self.window_rad
+        return Measurement(theta_m, gamma_coup, v_tip if ok else 0.0, ok)
 
 
 def normalise_setpoints(reference: SetPoints) -> list[tuple[float, float]]:
@@ -41,6 +65,8 @@ def simulate(
     duration_s: float,
     x0: np.ndarray | None = None,
     stepper: HybridStepper | None = None,
+    sensors: SensorModel | None = None,
+    command_delay_samples: int = 0,
 ) -> SimulationResult:
     """Run ``controller`` against ``plant`` for ``duration_s``.
 
@@ -48,7 +74,10 @@ def simulate(
     ``[t_k, t_k+1)`` (zero-order hold, no computation delay). The strain reading sees
     the PEA voltage in force when it is sampled (the previous command). The vibrometer
     is aimed at the current set-point: its reading is valid while the tip angle is
-    within ``plant.vibrometer_window_rad`` of it.
+    within ``plant.vibrometer_window_rad`` of it (``sensors`` replaces these ideal
+    readings, e.g. with the truth rig's noise and quantisation).
+    ``command_delay_samples`` delays every command by that many samples (computation
+    delay of a real target); the rig sees zero voltages and the brake until then.
     """
     if not (math.isfinite(duration_s) and duration_s > 0):
         raise ValueError(f"duration_s must be a positive number of seconds, got {duration_s!r}")
@@ -63,7 +92,11 @@ def simulate(
     if x.shape != (plant.n_states,):
         raise ValueError(f"x0 must have {plant.n_states} entries, got {x.shape}")
     c_out, d_out = plant.output_matrices()
-    window = plant.vibrometer_window_rad
+    if sensors is None:
+        sensors = IdealSensors(plant.vibrometer_window_rad)
+    if int(command_delay_samples) != command_delay_samples or command_delay_samples < 0:
+        raise ValueError(f"command_delay_samples must be an integer >= 0, got {command_delay_samples!r}")
+    pending: deque[tuple[float, float, bool]] = deque([(0.0, 0.0, True)] * int(command_delay_samples))
 
     rec = {name: np.zeros(n_samples) for name in ("theta_m", "theta_t", "gamma_coup", "v_tip", "V_m", "V_p", "ref")}
     valid = np.zeros(n_samples, dtype=bool)
@@ -80,8 +113,8 @@ def simulate(
             controller.set_reference(aim)
             next_sp += 1
         theta_m, gamma_coup, theta_t, v_tip = c_out @ x + d_out[:, 1] * V_p_applied
-        ok = abs(theta_t - aim) <= window
-        cmd = controller.step(Measurement(theta_m, gamma_coup, v_tip if ok else 0.0, ok))
+        meas = sensors.measure(k, theta_m, gamma_coup, theta_t, v_tip, aim)
+        cmd = controller.step(meas)
         rec["theta_m"][k], rec["theta_t"][k], rec["gamma_coup"][k], rec["v_tip"][k] = (
             theta_m,
             theta_t,
@@ -89,9 +122,10 @@ def simulate(
             v_tip,
         )
         rec["V_m"][k], rec["V_p"][k], rec["ref"][k] = cmd.V_m, cmd.V_p, aim
-        valid[k], brake[k], stage[k] = ok, cmd.brake, cmd.stage
-        x, regime = stepper.advance(x, regime, cmd.V_m, cmd.V_p, cmd.brake)
-        V_p_applied = cmd.V_p
+        valid[k], brake[k], stage[k] = meas.v_tip_valid, cmd.brake, cmd.stage
+        pending.append((cmd.V_m, cmd.V_p, cmd.brake))
+        V_m_applied, V_p_applied, brake_applied = pending.popleft()
+        x, regime = stepper.advance(x, regime, V_m_applied, V_p_applied, brake_applied)
     return SimulationResult(
         t=np.arange(n_samples) * ts,
         theta_m=rec["theta_m"],
