@@ -29,8 +29,12 @@ from flexlink.model.plant import FlexibleLinkPlant, ModalLink, MotorParameters
 
 
 def implied_tip_mass_ratio(ident: IdentifiedLink) -> float:
-    """Tip-mass ratio ``m/(rho L)`` whose beam frequency ratios match the identified ones."""
-    w = ident.omega_rad_s
+    """Tip-mass ratio ``m/(rho L)`` whose beam frequency ratios match the identified ones.
+
+    The eq. (24) frequencies are used (ratios 6.29, 17.59, 34.61 on the paper's rig,
+    mu ~ 0.019, NOTES.md); eq. (26)'s give mu ~ 0.026 and p_i within 2 %.
+    """
+    w = np.sqrt([m.coupling_den[2] for m in ident.modes])
     if w.size < 2:
         return 0.0
     return beam.fit_tip_mass_ratio(w[1:] / w[0])
