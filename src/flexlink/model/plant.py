@@ -13,7 +13,8 @@ Link, eq. (3) projected on the modes of the pseudo-clamped beam (NOTES.md)::
 
 Outputs::
 
-    Gamma_coup = sum c_i q_i + d V_p      (d: PEA distortion of the strain reading)
+    Gamma_hub  = sum c_i q_i + h V_p      (h: the PEA moment's torque on the hub)
+    Gamma_coup = Gamma_hub + d V_p        (strain-gauge reading; d: PEA distortion of it)
     theta_t    = theta_m + sum phi_i(L) q_i / L      eq. (8)
     v_tip      = sum phi_i(L) q_i'                    eq. (9)
 
@@ -112,6 +113,7 @@ class ModalLink:
     phi_tip_m: np.ndarray
     length_m: float
     strain_pea_N_m_per_V: float = 0.0
+    hub_pea_N_m_per_V: float = 0.0
 
     def __post_init__(self) -> None:
         n = np.asarray(self.omega_rad_s).reshape(-1).shape[0]
@@ -124,8 +126,9 @@ class ModalLink:
         if np.any(self.zeta < 0):
             raise ValueError(f"plant.link.zeta must be non-negative, got {self.zeta.tolist()}")
         _positive("link.length_m", self.length_m, "m")
-        if not math.isfinite(float(self.strain_pea_N_m_per_V)):
-            raise ValueError("plant.link.strain_pea_N_m_per_V must be finite")
+        for name in ("strain_pea_N_m_per_V", "hub_pea_N_m_per_V"):
+            if not math.isfinite(float(getattr(self, name))):
+                raise ValueError(f"plant.link.{name} must be finite, got {getattr(self, name)!r}")
 
     @property
     def n_modes(self) -> int:
@@ -168,6 +171,7 @@ class FlexibleLinkPlant:
             r[1] = -mot.viscous_per_s
             r[2::2] = -lnk.coupling_N_m / mot.J0_kg_m2
             s[0] = mot.drive_gain_rad_s2_per_V
+            s[1] = -lnk.hub_pea_N_m_per_V / mot.J0_kg_m2
             s[2] = -1.0 / mot.J0_kg_m2
             a[0, 1] = 1.0
             a[1, :] = r
@@ -189,7 +193,7 @@ class FlexibleLinkPlant:
         d = np.zeros((4, 2))
         c[0, 0] = 1.0
         c[1, 2::2] = lnk.coupling_N_m
-        d[1, 1] = float(lnk.strain_pea_N_m_per_V)
+        d[1, 1] = float(lnk.hub_pea_N_m_per_V + lnk.strain_pea_N_m_per_V)
         c[2, 0] = 1.0
         c[2, 2::2] = lnk.phi_tip_m / lnk.length_m
         c[3, 3::2] = lnk.phi_tip_m

@@ -61,9 +61,10 @@ class HybridStepper:
     def frictionless(self) -> bool:
         return self.plant.motor.coulomb_friction_N_m == 0.0 and self.plant.motor.breakaway_N_m == 0.0
 
-    def drive_torque(self, x: np.ndarray, V_m: float) -> float:
-        """``n K_m V_m - Gamma_coup`` [N m]: what friction must hold while stuck."""
-        return self.plant.motor.nKm_N_m_per_V * V_m - float(self._coupling @ x[2::2])
+    def drive_torque(self, x: np.ndarray, V_m: float, V_p: float = 0.0) -> float:
+        """``n K_m V_m - Gamma_hub`` [N m]: what friction must hold while stuck."""
+        hub = float(self._coupling @ x[2::2]) + self.plant.link.hub_pea_N_m_per_V * V_p
+        return self.plant.motor.nKm_N_m_per_V * V_m - hub
 
     def advance(self, x: np.ndarray, regime: int, V_m: float, V_p: float, braked: bool) -> tuple[np.ndarray, int]:
         """One sample from ``x``. ``regime`` is 0 (stuck) or +/-1 (slipping direction).
@@ -83,14 +84,14 @@ class HybridStepper:
             phi, gam = self._slip
             return phi[0] @ x + gam[0] @ np.array([V_m, V_p, 0.0]), 1 if x[1] >= 0 else -1
         if regime == STUCK or x[1] == 0.0:
-            regime = self._leave_rest(x, V_m)
+            regime = self._leave_rest(x, V_m, V_p)
             if regime == STUCK and x[1] != 0.0:
                 x = x.copy()
                 x[1] = 0.0
         return self._advance_with_events(x, regime, V_m, V_p)
 
-    def _leave_rest(self, x: np.ndarray, V_m: float) -> int:
-        torque = self.drive_torque(x, V_m)
+    def _leave_rest(self, x: np.ndarray, V_m: float, V_p: float) -> int:
+        torque = self.drive_torque(x, V_m, V_p)
         if abs(torque) > self.plant.motor.breakaway_N_m:
             return 1 if torque > 0 else -1
         return STUCK
@@ -108,7 +109,7 @@ class HybridStepper:
             u = np.array([V_m, V_p, regime * fc])
             x_try = phi[k] @ x + gam[k] @ u
             if regime == STUCK:
-                event = abs(self.drive_torque(x_try, V_m)) > fs
+                event = abs(self.drive_torque(x_try, V_m, V_p)) > fs
             else:
                 event = x_try[1] * regime <= 0.0
             if not event:
@@ -119,8 +120,8 @@ class HybridStepper:
                 continue
             x, j, cap = x_try, j + 1, full
             if regime == STUCK:
-                regime = 1 if self.drive_torque(x, V_m) > 0 else -1
+                regime = 1 if self.drive_torque(x, V_m, V_p) > 0 else -1
             else:
                 x[1] = 0.0
-                regime = self._leave_rest(x, V_m)
+                regime = self._leave_rest(x, V_m, V_p)
         return x, regime
