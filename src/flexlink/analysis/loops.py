@@ -34,7 +34,7 @@ def servo_ss(servo: ServoParameters) -> ct.StateSpace:
     return ct.ss(a, b, [[1.0, 0.0]], d, inputs=["e", "theta_m"], outputs="V_c", name="servo")
 
 
-def _stage1_controller(servo: ServoParameters, outer: OuterLoopParameters) -> list[ct.InputOutputSystem]:
+def stage1_controller_blocks(servo: ServoParameters, outer: OuterLoopParameters) -> list[ct.InputOutputSystem]:
     c = ct.ss(ct.tf(*outer.tf()), inputs="gamma_coup", outputs="corr", name="C")
     err = ct.summing_junction(inputs=["theta_t_ref", "-corr", "-theta_m"], output="e", name="err")
     return [servo_ss(servo), c, err]
@@ -72,7 +72,7 @@ def stage1_closed_loop_identified(
     )
     link = ct.ss(ident.coupling_ss(), inputs="alpha_m", outputs="gamma_coup", name="link")
     return ct.interconnect(
-        [motor, link, *_stage1_controller(servo, outer)],
+        [motor, link, *stage1_controller_blocks(servo, outer)],
         inputs="theta_t_ref",
         outputs=["theta_m", "gamma_coup"],
     )
@@ -97,7 +97,7 @@ def stage1_closed_loop_plant(plant: FlexibleLinkPlant, params: ControllerParamet
     dec = ct.summing_junction(inputs=["V_c", "dec"], output="V_m", name="decouple")
     dec_gain = ct.ss([], [], [], [[params.decoupling_V_per_N_m]], inputs="gamma_coup", outputs="dec", name="dec")
     return ct.interconnect(
-        [rig, dec, dec_gain, *_stage1_controller(params.servo, params.outer)],
+        [rig, dec, dec_gain, *stage1_controller_blocks(params.servo, params.outer)],
         inputs="theta_t_ref",
         outputs=["theta_m", "gamma_coup", "theta_t", "v_tip", "V_m"],
     )

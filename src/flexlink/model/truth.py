@@ -1,0 +1,139 @@
+"""The truth rig: a high-fidelity simulated rig to test a design before it meets hardware.
+
+Compared with the 4-mode identified model the controllers were designed on, the truth
+rig has
+
+* ``n_modes`` (default 10) Euler-Bernoulli modes from physics (``flexlink.model.physical``;
+  the default link is the paper's, calibrated by ``flexlink.model.calibrate``: modes 1-4
+  match eqs. 24 and 26, higher modes are pure beam theory with the last identified damping),
+* an optional payload change (``tip_mass_ratio``, ``mu = m / (rho L)``),
+* the PEA's distortion of the strain reading (``strain_distortion``),
+* Coulomb / static friction of the motor (``friction``),
+* motor and PEA amplifier saturation (``saturation``: the plant's ``V_m_max``, ``V_p_max``),
+* encoder quantisation, strain-gauge noise and offset, vibrometer noise, range and field
+  of view (``sensors``, ``flexlink.model.sensors``),
+* a computation delay of ``command_delay_samples`` samples (default 1: the command
+  computed from the samples at ``t_k`` is applied at ``t_k+1``).
+
+Every effect is a parameter with a documented default and can be switched off
+(``TruthRig.ideal()`` switches all of them off). ``truth_rig(config)`` returns what
+``flexlink.sim.simulator.simulate`` needs::
+
+    rig = truth_rig(TruthRig(tip_mass_ratio=0.5))
+    result = simulate(rig.plant, controller, 0.5, 10.0, sensors=rig.sensors,
+                      command_delay_samples=rig.command_delay_samples)
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import NamedTuple
+
+from flexlink.control.controller import TwoStageController
+from flexlink.model.calibrate import paper_physical_parameters
+from flexlink.model.physical import PhysicalParameters, physical_platform
+from flexlink.model.plant import FlexibleLinkPlant
+from flexlink.model.sensors import SensorParameters, TruthSensors
+from flexlink.sim.result import SimulationResult
+from flexlink.sim.simulator import SetPoints, simulate
+
+UNLIMITED_V = 1e9  # amplifier limit used when saturation is switched off [V]
+
+
+@dataclass(frozen=True, kw_only=True)
+class TruthRig:
+    """Configuration of the truth rig (module docstring); defaults are the realistic rig.
+
+    ``physical``: the link (None: ``paper_physical_parameters()``); ``n_modes`` (>= 1,
+    default 10); ``tip_mass_ratio``: payload ``m / (rho L)`` (None: that of ``physical``);
+    ``sensors``: ``SensorParameters`` (``SensorParameters.ideal()`` for exact readings);
+    ``saturation``, ``friction``, ``strain_distortion``: switches;
+    ``command_delay_samples``: computation delay (0 = none).
+    """
+
+    physical: PhysicalParameters | None = None
+    n_modes: int = 10
+    tip_mass_ratio: float | None = None
+    sensors: SensorParameters = field(default_factory=SensorParameters)
+    saturation: bool = True
+    friction: bool = True
+    strain_distortion: bool = True
+    command_delay_samples: int = 1
+
+    def __post_init__(self) -> None:
+        n = self.n_modes
+        if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+            raise ValueError(f"TruthRig.n_modes must be an integer >= 1, got {n!r}")
+        if self.tip_mass_ratio is not None:
+            mu = float(self.tip_mass_ratio)
+            if not math.isfinite(mu) or mu < 0:
+                raise ValueError(f"TruthRig.tip_mass_ratio must be a non-negative number or None, got {mu!r}")
+        d = self.command_delay_samples
+        if isinstance(d, bool) or not isinstance(d, int) or d < 0:
+            raise ValueError(f"TruthRig.command_delay_samples must be an integer >= 0, got {d!r}")
+        for name in ("saturation", "friction", "strain_distortion"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"TruthRig.{name} must be true or false, got {getattr(self, name)!r}")
+
+    @classmethod
+    def ideal(cls, **kwargs: object) -> TruthRig:
+        """Every effect off except the extra modes and the vibrometer's field of view."""
+        base: dict[str, object] = {
+            "sensors": SensorParameters.ideal(),
+            "saturation": False,
+            "friction": False,
+            "strain_distortion": False,
+            "command_delay_samples": 0,
+        }
+        return cls(**(base | kwargs))  # type: ignore[arg-type]
+
+    def physical_parameters(self) -> PhysicalParameters:
+        """The link with this rig's modes, payload and switches applied."""
+        p = self.physical or paper_physical_parameters()
+        changes: dict[str, object] = {"n_modes": self.n_modes, "vibrometer_window_rad": self._window(p)}
+        if self.tip_mass_ratio is not None:
+            changes["tip_mass_kg"] = float(self.tip_mass_ratio) * p.rho_kg_per_m * p.length_m
+        if not self.saturation:
+            changes |= {"V_m_max": UNLIMITED_V, "V_p_max": UNLIMITED_V}
+        if not self.friction:
+            changes |= {"coulomb_friction_N_m": 0.0, "static_friction_N_m": None}
+        if not self.strain_distortion:
+            changes["strain_pea_N_m_per_V"] = 0.0
+        return p.replace(**changes)
+
+    def _window(self, p: PhysicalParameters) -> float:
+        w = self.sensors.vibrometer_window_rad
+        return w if w > 0 else p.vibrometer_window_rad
+
+
+class TruthRigSetup(NamedTuple):
+    """What ``simulate`` needs: the plant, the sensor model and the command delay."""
+
+    plant: FlexibleLinkPlant
+    sensors: TruthSensors
+    command_delay_samples: int
+
+    def simulate(self, controller: TwoStageController, reference: SetPoints, duration_s: float) -> SimulationResult:
+        """``flexlink.sim.simulator.simulate`` on this rig."""
+        return simulate(
+            self.plant,
+            controller,
+            reference,
+            duration_s,
+            sensors=self.sensors,
+            command_delay_samples=self.command_delay_samples,
+        )
+
+
+def truth_rig(config: TruthRig | None = None, **overrides: object) -> TruthRigSetup:
+    """Plant, sensors and delay of the truth rig ``config`` (default ``TruthRig()``), fields overridden by keyword."""
+    config = config or TruthRig()
+    if overrides:
+        values = {name: getattr(config, name) for name in TruthRig.__dataclass_fields__}
+        unknown = set(overrides) - set(values)
+        if unknown:
+            raise ValueError(f"TruthRig has no field(s) {sorted(unknown)}")
+        config = TruthRig(**(values | overrides))  # type: ignore[arg-type]
+    plant = physical_platform(config.physical_parameters(), name="truth")
+    return TruthRigSetup(plant, TruthSensors(config.sensors), config.command_delay_samples)
