@@ -107,8 +107,12 @@ class TwoStageController:
             st.reference_rad = theta_t_ref_rad
             st.new_reference = True
 
-    def step(self, m: Measurement) -> Command:
-        """One sample: sensors in, limited actuator commands out."""
+    def step(self, m: Measurement, allow_switch: bool = True) -> Command:
+        """One sample: sensors in, limited actuator commands out.
+
+        ``allow_switch=False`` keeps eq. (20)'s window running but refuses the switch to
+        stage 2 this sample (the safety layer's veto while the vibrometer is unusable).
+        """
         st = self.state
         sup = st.supervisor
         if st.new_reference:
@@ -126,7 +130,8 @@ class TwoStageController:
             brake = False
             V_m, st.stage1 = self.stage1.step(st.stage1, st.reference_rad, m.theta_m, m.gamma_coup)
             V_m = _clip(V_m, self.params.V_m_max)
-            if self.supervisor.should_switch(sup, V_m, st.reference_rad - m.theta_m, m.v_tip_valid):
+            settled = self.supervisor.should_switch(sup, V_m, st.reference_rad - m.theta_m, m.v_tip_valid)
+            if settled and allow_switch:
                 sup.enter(Stage.BRAKE)
                 V_m = 0.0
                 brake = True
