@@ -1,0 +1,183 @@
+"""The whole design pipeline: identified link -> ``ControllerParameters`` + ``DesignReport``.
+
+Block by block (``docs/design.md``)::
+
+    servo C1, C2 (eq. 15)    servo.design_servo      poles (s+a)^2 (s+b)^2
+    outer loop C (eq. 17)    outer.design_outer      first-mode poles far left
+    filters F_i (eqs. 18-19) piezo.filter_bank       sign from the piezo gains
+    gain K_p                 piezo.design_kp         root locus, min damping
+    decoupling (eq. 12)      1 / (n K_m)
+    switching (eq. 20)       switching.design_switching   simulation of the rig
+
+then the checks that refuse what cannot work (``DesignError``): every loop stable,
+``Kc, lambda > 0`` and positive coupling gains (passivity), stage 2 damping every mode,
+the sampled loops stable, the move ending on target.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from flexlink.control.parameters import ControllerParameters
+from flexlink.design import margins as mg
+from flexlink.design.outer import FIRST, OuterDesign, design_outer, stage1_poles
+from flexlink.design.piezo import PiezoDesign, Stage2Poles, design_kp, filter_bank
+from flexlink.design.sampled import SampledLoop, fast_pole_damping, sampled_loops
+from flexlink.design.servo import ServoDesign, design_servo
+from flexlink.design.spec import DesignError, DesignSpec
+from flexlink.design.switching import SwitchingDesign, design_switching
+from flexlink.design.tracking import damping_ratio
+from flexlink.model.identified import IdentifiedLink
+from flexlink.model.plant import FlexibleLinkPlant
+from flexlink.model.platform import plant_from_identified
+
+
+@dataclass(frozen=True)
+class ModeDamping:
+    """Damping ratio of one mode: braked open loop (eq. 26), in stage 1 and in stage 2.
+
+    Stage 1's value for mode 1 is the least damped of the four first-mode poles.
+    """
+
+    mode: int
+    omega_rad_s: float
+    open_loop: float
+    stage1: float
+    stage2: float
+
+
+@dataclass(frozen=True)
+class DesignReport:
+    """Everything the design computed, the controller parameters first."""
+
+    name: str
+    parameters: ControllerParameters
+    spec: DesignSpec
+    ident: IdentifiedLink
+    plant: FlexibleLinkPlant
+    servo: ServoDesign
+    outer: OuterDesign
+    piezo: PiezoDesign
+    switching: SwitchingDesign | None
+    stage1_poles: np.ndarray
+    stage1_labels: np.ndarray
+    stage2_poles: np.ndarray
+    mode_damping: tuple[ModeDamping, ...]
+    margins: tuple[mg.LoopMargins, ...]
+    sampled: tuple[SampledLoop, SampledLoop]
+
+    @property
+    def first_mode_poles(self) -> np.ndarray:
+        return self.stage1_poles[self.stage1_labels == FIRST]
+
+
+def _mode_damping(
+    ident: IdentifiedLink, s1: np.ndarray, labels: np.ndarray, s2_tracker: Stage2Poles, kp: float
+) -> tuple[ModeDamping, ...]:
+    s2 = s2_tracker.mode_damping(kp)
+    out = []
+    for i, m in enumerate(ident.modes):
+        group = FIRST if i == 0 else 10 + i
+        stage1 = float(np.min(damping_ratio(s1[labels == group])))
+        out.append(ModeDamping(i + 1, m.omega_rad_s, m.damping_ratio, stage1, float(s2[i])))
+    return tuple(out)
+
+
+def design_controller(
+    ident: IdentifiedLink,
+    plant: FlexibleLinkPlant | None = None,
+    spec: DesignSpec | None = None,
+    name: str = "identified",
+    with_switching: bool = True,
+) -> DesignReport:
+    """Design the complete two-stage controller for ``ident`` (module docstring).
+
+    ``plant`` is the rig model used for the sampled-loop checks and the switching
+    simulation (default ``plant_from_identified(ident)``); its limits bound the servo.
+    ``with_switching=False`` skips the simulation (default switching parameters).
+    """
+    spec = spec or DesignSpec()
+    plant = plant or plant_from_identified(ident)
+    ts = spec.sample_time_s
+    if any(m.coupling_gain <= 0 for m in ident.modes):
+        raise DesignError("passivity condition violated: every coupling_gain k_i must be positive")
+    servo = design_servo(
+        ident.motor_gain,
+        ident.motor_pole,
+        ts,
+        plant.motor.V_m_max,
+        step_rad=spec.step_rad,
+        fast_pole_rad_s=spec.servo_fast_pole_rad_s,
+        dominant_pole_rad_s=spec.servo_dominant_pole_rad_s,
+        settling_time_s=spec.servo_settling_time_s,
+        initial_voltage_V=spec.initial_voltage_V,
+    )
+    fixed_outer = None if spec.outer_Kc is None else (spec.outer_Kc, spec.outer_lambda)
+    outer = design_outer(ident, servo.parameters, fixed_outer)
+    bank = filter_bank(ident, ts)
+    piezo = design_kp(ident, bank, spec.kp_objective, spec.kp)
+    params = ControllerParameters(
+        servo=servo.parameters,
+        outer=outer.parameters,
+        piezo=piezo.parameters,
+        decoupling_V_per_N_m=1.0 / plant.motor.nKm_N_m_per_V,
+        sample_time_s=ts,
+        method=spec.method,
+        V_m_max=plant.motor.V_m_max,
+        V_p_max=plant.V_p_max,
+    )
+    s1, labels = stage1_poles(ident, servo.parameters, outer.parameters)
+    tracker2 = Stage2Poles(ident, piezo.parameters)
+    s2 = tracker2(piezo.parameters.kp)
+    modes = _mode_damping(ident, s1, labels, tracker2, piezo.parameters.kp)
+    for md in modes:
+        if md.stage2 <= md.open_loop:
+            raise DesignError(
+                f"mode {md.mode} (w = {md.omega_rad_s:.4g} rad/s) is outside the filters' reach: stage 2 leaves its "
+                f"damping at {md.stage2:.3g} (open loop {md.open_loop:.3g}); check the sign of its piezo_gain and "
+                "whether neighbouring modes are too close in frequency"
+            )
+    loop_margins = (
+        mg.margins("servo (at V_c)", mg.servo_loop(servo.parameters, ident.motor_gain, ident.motor_pole)),
+        mg.margins("outer (at theta_m*)", mg.outer_loop(ident, servo.parameters, outer.parameters)),
+        mg.margins("stage 2 (at V_p)", mg.stage2_loop(ident, piezo.parameters)),
+    )
+    sampled = sampled_loops(plant, params)
+    for loop in sampled:
+        if not loop.stable:
+            raise DesignError(
+                f"the sampled {loop.name} loop is unstable at Ts = {ts:g} s (spectral radius "
+                f"{loop.spectral_radius:.6f}): sample faster or ask for slower poles"
+            )
+    fast = fast_pole_damping(sampled[0], servo.fast_pole_rad_s)
+    if not fast >= 0.5:
+        raise DesignError(
+            f"sample time too long for the servo's fast poles: at Ts = {ts:g} s the sampled fast pair has damping "
+            f"{fast:.3g} < 0.5; sample faster or lower servo_fast_pole_rad_s"
+        )
+    switching = None
+    if with_switching:
+        switching = design_switching(plant, params, spec.step_rad, outer.criterion_per_s, float(np.min(-s2.real)))
+        params = replace(params, switching=switching.parameters)
+    return DesignReport(
+        name=name,
+        parameters=params,
+        spec=spec,
+        ident=ident,
+        plant=plant,
+        servo=servo,
+        outer=outer,
+        piezo=piezo,
+        switching=switching,
+        stage1_poles=s1,
+        stage1_labels=labels,
+        stage2_poles=s2,
+        mode_damping=modes,
+        margins=loop_margins,
+        sampled=sampled,
+    )
+
+
+__all__ = ["DesignError", "DesignReport", "DesignSpec", "ModeDamping", "design_controller"]

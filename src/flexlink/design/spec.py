@@ -1,0 +1,95 @@
+"""What a design is asked to achieve (``DesignSpec``) and how it refuses (``DesignError``).
+
+Every field has a documented default so that ``flexlink design --model FILE`` works on
+an identified link alone; ``docs/design.md`` explains each choice.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+
+from flexlink.control.blocks import METHODS
+
+KP_OBJECTIVES = ("damping", "decay")
+
+
+class DesignError(ValueError):
+    """A design that cannot work; the message says why and what to change."""
+
+
+def _optional_positive(name: str, value: float | None) -> float | None:
+    if value is None:
+        return None
+    value = float(value)
+    if not math.isfinite(value) or value <= 0:
+        raise ValueError(f"design.{name} must be a positive finite number, got {value!r}")
+    return value
+
+
+@dataclass(frozen=True)
+class DesignSpec:
+    """Targets of the design pipeline (``flexlink.design.design.design_controller``).
+
+    Servo (eq. 15, ``docs/design.md``): the fast pole ``a`` defaults to
+    ``FAST_POLE_TIMES_TS / sample_time_s``; the dominant pole ``b`` is given directly,
+    or by the 2 % settling time of ``b^2/(s+b)^2``, or by the initial voltage of a
+    ``step_rad`` move (``a2 * step_rad = initial_voltage_V``, default
+    ``DEFAULT_VOLTAGE_FRACTION * V_m_max``). At most one of the three may be given.
+
+    ``outer_Kc`` / ``outer_lambda`` fix C(s) (eq. 17) instead of optimising it (both or
+    neither); ``kp`` fixes the stage-2 gain instead of choosing it by ``kp_objective``
+    (``"damping"``: maximise the minimum damping ratio; ``"decay"``: maximise the
+    slowest decay rate ``min |Re p|``).
+    """
+
+    sample_time_s: float = 1e-3
+    method: str = "tustin"
+    servo_fast_pole_rad_s: float | None = None
+    servo_dominant_pole_rad_s: float | None = None
+    servo_settling_time_s: float | None = None
+    initial_voltage_V: float | None = None
+    step_rad: float = 0.5
+    outer_Kc: float | None = None
+    outer_lambda: float | None = None
+    kp: float | None = None
+    kp_objective: str = "damping"
+
+    def __post_init__(self) -> None:
+        if self.method not in METHODS:
+            raise ValueError(f"design.method must be one of {METHODS}, got {self.method!r}")
+        for name in (
+            "sample_time_s",
+            "servo_fast_pole_rad_s",
+            "servo_dominant_pole_rad_s",
+            "servo_settling_time_s",
+            "initial_voltage_V",
+            "step_rad",
+        ):
+            object.__setattr__(self, name, _optional_positive(name, getattr(self, name)))
+        if self.sample_time_s is None or self.step_rad is None:
+            raise ValueError("design.sample_time_s and design.step_rad must be positive numbers")
+        speed = [
+            n for n in ("servo_dominant_pole_rad_s", "servo_settling_time_s", "initial_voltage_V") if getattr(self, n)
+        ]
+        if len(speed) > 1:
+            raise ValueError(f"design: give at most one of {', '.join(speed)} (each one fixes the servo speed)")
+        for name in ("outer_Kc", "outer_lambda"):
+            value = getattr(self, name)
+            if value is not None:
+                if not math.isfinite(float(value)):
+                    raise ValueError(f"design.{name} must be a finite number, got {value!r}")
+                object.__setattr__(self, name, float(value))
+        if (self.outer_Kc is None) != (self.outer_lambda is None):
+            raise ValueError("design: give both outer_Kc and outer_lambda (to fix C(s)) or neither (to optimise it)")
+        if self.kp is not None:
+            kp = float(self.kp)
+            if not math.isfinite(kp) or kp < 0:
+                raise ValueError(f"design.kp must be a finite gain >= 0, got {self.kp!r}")
+            object.__setattr__(self, "kp", kp)
+        if self.kp_objective not in KP_OBJECTIVES:
+            raise ValueError(f"design.kp_objective must be one of {KP_OBJECTIVES}, got {self.kp_objective!r}")
+
+    @classmethod
+    def field_names(cls) -> tuple[str, ...]:
+        return tuple(f.name for f in fields(cls))
