@@ -147,3 +147,23 @@ def test_bad_switching_parameters_name_the_field(field, value):
 def test_bad_setpoint():
     with pytest.raises(ValueError, match="set-point"):
         _controller().set_reference(float("inf"))
+
+
+def test_new_move_restarts_the_outer_integrator_and_keeps_the_servo():
+    """C(s) integrates Gamma_coup; frozen at the switch it would offset the next move."""
+    ctrl = _controller(hold_s=0.001, brake_s=0.001, done_hold_s=0.002, mu=100.0, position_tol_rad=10.0)
+    ctrl.set_reference(0.0)
+    rng = np.random.default_rng(5)
+    for _ in range(10):  # a vibrating link: the integrator of C(s) picks up a non-zero value
+        ctrl.step(Measurement(0.0, float(rng.normal(0, 0.02)), 0.0, True))
+    for _ in range(50):  # the switch, stage 2 and done
+        ctrl.step(Measurement(0.0, 0.0, 0.0, True))
+    assert ctrl.stage == Stage.DONE
+    assert ctrl.snapshot().stage1[0] != (0.0, 0.0)
+    fresh = _controller()
+    fresh.restore(ctrl.snapshot())
+    fresh.state.stage1 = ((0.0, 0.0), *fresh.state.stage1[1:])
+    ctrl.set_reference(0.3)
+    fresh.set_reference(0.3)
+    m = Measurement(0.0, 0.01, 0.0, True)
+    assert ctrl.step(m) == fresh.step(m)

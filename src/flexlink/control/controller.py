@@ -12,7 +12,7 @@ import math
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
-from flexlink.control.blocks import State2
+from flexlink.control.blocks import ZERO_STATE, State2
 from flexlink.control.parameters import ControllerParameters
 from flexlink.control.stages import STAGE1_ZERO, Stage1, Stage1State, Stage2
 from flexlink.control.supervisor import Stage, Supervisor, SupervisorState
@@ -117,6 +117,10 @@ class TwoStageController:
         sup = st.supervisor
         if st.new_reference:
             st.new_reference = False
+            if sup.stage != Stage.STAGE1:
+                # a new move restarts C(s)'s integrator: frozen since the switch, it holds the
+                # integral of the still-vibrating link's Gamma_coup, an offset nothing removes
+                st.stage1 = (ZERO_STATE, st.stage1[1], st.stage1[2])
             sup.enter(Stage.STAGE1)
         elif sup.stage == Stage.BRAKE and sup.samples_in_stage >= self.supervisor.brake_samples:
             sup.enter(Stage.STAGE2 if self.stage2_enabled else Stage.DONE)

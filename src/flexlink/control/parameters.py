@@ -109,7 +109,7 @@ class SwitchingParameters:
     N: int = 10
     mu: float = 0.01
     rule: str = "guarded"
-    position_tol_rad: float = 2e-3
+    position_tol_rad: float = 5e-4
     hold_s: float = 0.1
     brake_s: float = 0.001
     done_v_tip_m_s: float = 2e-4

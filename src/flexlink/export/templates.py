@@ -226,6 +226,8 @@ void flexlink_controller_step(flexlink_controller_state *c, const flexlink_measu
     int brake = 1, i;
     if (c->new_reference) {
         c->new_reference = 0;
+        /* a new move restarts the integrator of C(s) (see TwoStageController.step) */
+        if (c->stage != FLEXLINK_STAGE1) c->outer.s1 = c->outer.s2 = 0.0;
         enter(c, FLEXLINK_STAGE1);
     } else if (c->stage == FLEXLINK_BRAKE && c->samples_in_stage >= BRAKE_SAMPLES) {
         enter(c, STAGE2_ENABLED ? FLEXLINK_STAGE2 : FLEXLINK_DONE);
