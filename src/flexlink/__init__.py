@@ -3,7 +3,9 @@
 from flexlink.control.controller import Command, Measurement, TwoStageController
 from flexlink.control.paper import paper_controller, paper_controller_parameters
 from flexlink.control.supervisor import Stage
+from flexlink.model.calibrate import calibrate
 from flexlink.model.identified import IdentifiedLink, IdentifiedMode, paper_identified_link
+from flexlink.model.physical import PhysicalParameters, physical_platform
 from flexlink.model.plant import FlexibleLinkPlant, ModalLink, MotorParameters
 from flexlink.model.platform import paper_platform, plant_from_identified
 from flexlink.sim.result import SimulationResult
@@ -17,13 +19,16 @@ __all__ = [
     "Measurement",
     "ModalLink",
     "MotorParameters",
+    "PhysicalParameters",
     "SimulationResult",
     "Stage",
     "TwoStageController",
+    "calibrate",
     "paper_controller",
     "paper_controller_parameters",
     "paper_identified_link",
     "paper_platform",
+    "physical_platform",
     "plant_from_identified",
     "simulate",
 ]
