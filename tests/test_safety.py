@@ -253,7 +253,9 @@ def test_out_of_envelope_faults():
 def test_a_non_finite_controller_command_faults_and_never_reaches_an_actuator(monkeypatch):
     safety = supervisor()
     safety.set_reference(0.5)
-    monkeypatch.setattr(safety.controller, "step", lambda m, allow_switch=True: Command(math.nan, math.inf, False, Stage.STAGE1))
+    monkeypatch.setattr(
+        safety.controller, "step", lambda m, allow_switch=True: Command(math.nan, math.inf, False, Stage.STAGE1)
+    )
     out = safety.step(RigReading.at(0.0, 0.0, 0.0), 0.0)
     assert out.fault == FaultCode.COMMAND_NON_FINITE and out.command == Command(0.0, 0.0, True, Stage.FAULT)
 

@@ -42,10 +42,12 @@ def test_brake_holds_the_motor_and_the_link_rings_as_clamped():
         assert regime == STUCK
     traj = np.array(traj)
     assert np.all(traj[:, 0] == 0.3) and np.all(traj[:, 1] == 0.0)
+
     # link states: the clamped dynamics integrated independently
     def rhs(t, z):
         k = min(int(t / TS), 199)
         return a @ z + b[:, 1] * 0.1 * np.sin(k / 10)
+
     z0 = np.zeros(plant.n_states)
     z0[0], z0[2] = 0.3, 1e-3
     sol = solve_ivp(rhs, (0, 200 * TS), z0, t_eval=np.arange(1, 201) * TS, rtol=1e-11, atol=1e-14, max_step=TS / 4)
