@@ -6,24 +6,18 @@ blocks that run every sample are built from them (``flexlink.control.controller`
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 
 from flexlink.control.blocks import METHODS
+from flexlink.validation import finite, positive
 
 
 def _finite(owner: str, name: str, value: float) -> float:
-    value = float(value)
-    if not math.isfinite(value):
-        raise ValueError(f"{owner}.{name} must be a finite number, got {value!r}")
-    return value
+    return finite(f"{owner}.{name}", value)
 
 
 def _positive(owner: str, name: str, value: float) -> float:
-    value = _finite(owner, name, value)
-    if value <= 0:
-        raise ValueError(f"{owner}.{name} must be positive, got {value!r}")
-    return value
+    return positive(f"{owner}.{name}", value)
 
 
 @dataclass(frozen=True)

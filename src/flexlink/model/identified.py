@@ -22,12 +22,7 @@ from dataclasses import dataclass, field
 import control as ct
 import numpy as np
 
-
-def _check_positive(owner: str, name: str, value: float) -> float:
-    value = float(value)
-    if not math.isfinite(value) or value <= 0.0:
-        raise ValueError(f"{owner}.{name} must be a positive finite number, got {value!r}")
-    return value
+from flexlink.validation import finite, positive
 
 
 def _check_denominator(owner: str, name: str, den: Sequence[float]) -> tuple[float, float, float]:
@@ -59,10 +54,7 @@ class IdentifiedMode:
         object.__setattr__(self, "coupling_den", _check_denominator(owner, "coupling_den", self.coupling_den))
         object.__setattr__(self, "piezo_den", _check_denominator(owner, "piezo_den", self.piezo_den))
         for name in ("coupling_gain", "piezo_gain"):
-            value = float(getattr(self, name))
-            if not math.isfinite(value):
-                raise ValueError(f"{owner}.{name} must be a finite number, got {value!r}")
-            object.__setattr__(self, name, value)
+            object.__setattr__(self, name, finite(f"{owner}.{name}", getattr(self, name)))
         if self.coupling_gain <= 0:
             raise ValueError(
                 f"{owner}.coupling_gain must be positive (k_i = w_i^2 gamma_i^2 > 0 for a passive link), "
@@ -91,8 +83,8 @@ class IdentifiedLink:
     modes: tuple[IdentifiedMode, ...] = field(default_factory=tuple)
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "motor_gain", _check_positive("motor", "gain", self.motor_gain))
-        object.__setattr__(self, "motor_pole", _check_positive("motor", "pole", self.motor_pole))
+        object.__setattr__(self, "motor_gain", positive("motor.gain", self.motor_gain, "rad/s^2 per V"))
+        object.__setattr__(self, "motor_pole", positive("motor.pole", self.motor_pole, "rad/s"))
         object.__setattr__(self, "modes", tuple(self.modes))
         if not self.modes:
             raise ValueError("an identified link needs at least one [[mode]] table")

@@ -29,28 +29,23 @@ While braked, ``theta_m' = 0`` whatever the torque.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 
 import control as ct
 import numpy as np
+
+from flexlink.validation import finite, non_negative, positive
 
 OUTPUT_NAMES = ("theta_m", "gamma_coup", "theta_t", "v_tip")
 INPUT_NAMES = ("V_m", "V_p")
 
 
 def _positive(name: str, value: float, unit: str) -> float:
-    value = float(value)
-    if not math.isfinite(value) or value <= 0.0:
-        raise ValueError(f"plant.{name} must be a positive finite number ({unit}), got {value!r}")
-    return value
+    return positive(f"plant.{name}", value, unit)
 
 
 def _non_negative(name: str, value: float, unit: str) -> float:
-    value = float(value)
-    if not math.isfinite(value) or value < 0.0:
-        raise ValueError(f"plant.{name} must be a non-negative finite number ({unit}), got {value!r}")
-    return value
+    return non_negative(f"plant.{name}", value, unit)
 
 
 def _vector(name: str, values: object, n: int) -> np.ndarray:
@@ -127,8 +122,7 @@ class ModalLink:
             raise ValueError(f"plant.link.zeta must be non-negative, got {self.zeta.tolist()}")
         _positive("link.length_m", self.length_m, "m")
         for name in ("strain_pea_N_m_per_V", "hub_pea_N_m_per_V"):
-            if not math.isfinite(float(getattr(self, name))):
-                raise ValueError(f"plant.link.{name} must be finite, got {getattr(self, name)!r}")
+            finite(f"plant.link.{name}", getattr(self, name), "N m/V")
 
     @property
     def n_modes(self) -> int:
