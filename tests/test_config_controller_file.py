@@ -89,7 +89,11 @@ def edited(tmp_path, old, new):
     ("old", "new", "message"),
     [
         ("a2 = 2.06\n", "", "controller.toml: [servo] .a2: missing"),
-        ("Kc = 0.84", "Kc = -0.84", "controller.toml: [outer]: invalid outer loop: outer.Kc must be a positive finite number"),
+        (
+            "Kc = 0.84",
+            "Kc = -0.84",
+            "controller.toml: [outer]: invalid outer loop: outer.Kc must be a positive finite number",
+        ),
         ("version = 1", "version = 2", "controller.toml: version: this flexlink reads version 1, got 2"),
         ("kp = 153.0", "kp = 153.0\ngain = 1.0", "controller.toml: [piezo] .gain: unknown key"),
         ('method = "tustin"', 'method = "euler"', "controller.toml: file: invalid controller: controller.method"),

@@ -11,7 +11,18 @@ from flexlink.model.platform import paper_platform, plant_from_identified
 from flexlink.sim.result import SimulationResult
 from flexlink.sim.simulator import simulate
 
+
+def __getattr__(name: str) -> object:
+    """The compiled simulator loads numba on first use only."""
+    if name in ("simulate_batch", "simulate_compiled", "BatchResult"):
+        from flexlink.sim import batch
+
+        return getattr(batch, name)
+    raise AttributeError(f"module 'flexlink' has no attribute {name!r}")
+
+
 __all__ = [
+    "BatchResult",
     "Command",
     "FlexibleLinkPlant",
     "IdentifiedLink",
@@ -31,4 +42,6 @@ __all__ = [
     "physical_platform",
     "plant_from_identified",
     "simulate",
+    "simulate_batch",
+    "simulate_compiled",
 ]

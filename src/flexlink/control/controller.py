@@ -142,7 +142,7 @@ class TwoStageController:
         elif stage == Stage.STAGE2:
             if m.v_tip_valid:
                 V_p, st.stage2 = self.stage2.step(st.stage2, m.v_tip)
-            if self.supervisor.vibration_gone(sup, m.v_tip if m.v_tip_valid else 0.0):
+            if self.supervisor.vibration_gone(sup, m.v_tip, m.v_tip_valid):
                 sup.enter(Stage.DONE)
                 V_p = 0.0
         sup.samples_in_stage += 1

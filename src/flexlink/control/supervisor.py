@@ -93,7 +93,12 @@ class Supervisor:
             state.hold_count = 0
         return state.hold_count >= self.hold_samples
 
-    def vibration_gone(self, state: SupervisorState, v_tip: float) -> bool:
-        """Called once per stage-2 sample: quiet for long enough, or out of time."""
-        state.quiet_count = state.quiet_count + 1 if abs(v_tip) <= self.done_v_tip_m_s else 0
+    def vibration_gone(self, state: SupervisorState, v_tip: float, v_tip_valid: bool) -> bool:
+        """Called once per stage-2 sample: quiet for long enough, or out of time.
+
+        Only a valid reading counts as quiet: a vibrometer that cannot see the tip says
+        nothing about the vibration, so stage 2 then ends on its timeout.
+        """
+        quiet = v_tip_valid and abs(v_tip) <= self.done_v_tip_m_s
+        state.quiet_count = state.quiet_count + 1 if quiet else 0
         return state.quiet_count >= self.done_hold_samples or state.samples_in_stage >= self.stage2_timeout_samples

@@ -215,8 +215,9 @@ static int should_switch(flexlink_controller_state *c, double V_m, double error_
     return c->hold_count >= HOLD_SAMPLES;
 }
 
-static int vibration_gone(flexlink_controller_state *c, double v_tip) {
-    c->quiet_count = fabs(v_tip) <= DONE_V_TIP_M_S ? c->quiet_count + 1 : 0;
+static int vibration_gone(flexlink_controller_state *c, double v_tip, int v_tip_valid) {
+    /* only a valid reading counts as quiet (Supervisor.vibration_gone) */
+    c->quiet_count = (v_tip_valid && fabs(v_tip) <= DONE_V_TIP_M_S) ? c->quiet_count + 1 : 0;
     return c->quiet_count >= DONE_HOLD_SAMPLES || c->samples_in_stage >= STAGE2_TIMEOUT_SAMPLES;
 }
 
@@ -253,7 +254,7 @@ void flexlink_controller_step(flexlink_controller_state *c, const flexlink_measu
             for (i = 0; i < FLEXLINK_N_FILTERS; i++) total += sos_step(&c->piezo[i], PIEZO[i], m->v_tip);
             V_p = -KP * total;
         }
-        if (vibration_gone(c, m->v_tip_valid ? m->v_tip : 0.0)) {
+        if (vibration_gone(c, m->v_tip, m->v_tip_valid)) {
             enter(c, FLEXLINK_DONE);
             V_p = 0.0;
         }

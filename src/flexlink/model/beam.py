@@ -43,6 +43,7 @@ import math
 import operator
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 from scipy.optimize import brentq, minimize_scalar
@@ -262,6 +263,12 @@ def _mode(b: float, mu: float, j: float) -> tuple[np.ndarray, float, float]:
     return coef, tip, slope
 
 
+@lru_cache(maxsize=64)
+def _gauss_legendre(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Quadrature nodes and weights on [-1, 1] (cached: never mutated)."""
+    return np.polynomial.legendre.leggauss(n)
+
+
 def beam_modes(params: BeamParameters, n_modes: int) -> BeamModes:
     """Natural frequencies and mass-normalised modes of the link (eqs. 3-7).
 
@@ -287,7 +294,7 @@ def beam_modes(params: BeamParameters, n_modes: int) -> BeamModes:
     coef = np.array([p[0] for p in parts])
     tip = np.array([p[1] for p in parts])
     dtip = np.array([p[2] for p in parts]) * bL / L
-    xq, wq = np.polynomial.legendre.leggauss(64 + int(1.5 * bL[-1]))
+    xq, wq = _gauss_legendre(64 + int(1.5 * bL[-1]))
     xq, wq = 0.5 * L * (xq + 1.0), 0.5 * L * wq
     zeros = np.zeros(n)
     phi_q = BeamModes(bL, omega, zeros, zeros, zeros, zeros, zeros, zeros, L, coef).shape(xq)

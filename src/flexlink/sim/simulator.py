@@ -126,6 +126,7 @@ def simulate(
         pending.append((cmd.V_m, cmd.V_p, cmd.brake))
         V_m_applied, V_p_applied, brake_applied = pending.popleft()
         x, regime = stepper.advance(x, regime, V_m_applied, V_p_applied, brake_applied)
+        V_p_applied = min(max(V_p_applied, -plant.V_p_max), plant.V_p_max)  # what the amplifier delivers
     return SimulationResult(
         t=np.arange(n_samples) * ts,
         theta_m=rec["theta_m"],

@@ -58,6 +58,11 @@ class HybridStepper:
         object.__setattr__(self, "_coupling", np.asarray(self.plant.link.coupling_N_m))
 
     @property
+    def propagators(self) -> tuple[tuple[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]:
+        """``((Phi_k, Gamma_k) slipping, (Phi_k, Gamma_k) locked)`` over ``Ts / 2^k``, ``k = 0..levels``."""
+        return self._slip, self._locked
+
+    @property
     def frictionless(self) -> bool:
         return self.plant.motor.coulomb_friction_N_m == 0.0 and self.plant.motor.breakaway_N_m == 0.0
 

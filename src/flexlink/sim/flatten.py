@@ -1,0 +1,238 @@
+"""Pack a plant, a controller and a set-point schedule into the flat arrays of ``kernel``.
+
+Index constants (``kernel.P_*``, ``C_*``, ``K_*``, ``S_*``) name the entries. A batch
+(``FlatBatch``) stacks the distinct plants, controllers and schedules, padded to the
+largest number of modes, filters, window length and set-points, and maps each case to
+one of each by index, so a controller or schedule shared by 10,000 cases is stored once.
+"""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from flexlink.control.blocks import SecondOrderSection
+from flexlink.control.controller import ControllerState, TwoStageController
+from flexlink.control.supervisor import Stage, SupervisorState
+from flexlink.model.plant import FlexibleLinkPlant
+from flexlink.sim import kernel as K
+
+COMPENSATED_SUM = sys.version_info >= (3, 12)
+"""Python's ``sum`` of floats is Neumaier-compensated from 3.12 on; the kernel follows it."""
+
+
+@dataclass(frozen=True)
+class FlatPlant:
+    """Continuous matrices (``[slip, locked]``) and scalars of one plant."""
+
+    a: np.ndarray  # (2, n, n)
+    b: np.ndarray  # (2, n, 3)
+    c_out: np.ndarray  # (4, n): theta_m, Gamma_coup, theta_t, v_tip
+    d_vp: np.ndarray  # (4,): the V_p column of D
+    coupling: np.ndarray  # (n_modes,)
+    plant_f: np.ndarray  # (P_SIZE,)
+
+    @property
+    def n_modes(self) -> int:
+        return int(self.coupling.shape[0])
+
+
+@dataclass(frozen=True)
+class FlatController:
+    """Discrete blocks, supervisor settings and the current state of one controller."""
+
+    sos: np.ndarray  # (3 + n_filters, 5): b0 b1 b2 a1 a2
+    ctrl_f: np.ndarray  # (C_SIZE,)
+    ctrl_i: np.ndarray  # (K_SIZE,)
+    sos_state: np.ndarray  # (3 + n_filters, 2)
+    window: np.ndarray  # (N,)
+    state_f: np.ndarray  # (1,)
+    state_i: np.ndarray  # (S_SIZE,)
+
+
+def flat_plant(plant: FlexibleLinkPlant, window_rad: float | None = None) -> FlatPlant:
+    """``plant`` as arrays; ``window_rad`` overrides the vibrometer window of ``plant``."""
+    slip = plant.matrices(locked=False)
+    locked = plant.matrices(locked=True)
+    c_out, d_out = plant.output_matrices()
+    mot = plant.motor
+    plant_f = np.zeros(K.P_SIZE)
+    plant_f[K.P_NKM] = mot.nKm_N_m_per_V
+    plant_f[K.P_FC] = mot.coulomb_friction_N_m
+    plant_f[K.P_FS] = mot.breakaway_N_m
+    plant_f[K.P_VM_MAX] = mot.V_m_max
+    plant_f[K.P_VP_MAX] = plant.V_p_max
+    plant_f[K.P_WINDOW] = plant.vibrometer_window_rad if window_rad is None else window_rad
+    plant_f[K.P_HUB_PEA] = plant.link.hub_pea_N_m_per_V
+    return FlatPlant(
+        a=np.ascontiguousarray(np.stack([slip[0], locked[0]])),
+        b=np.ascontiguousarray(np.stack([slip[1], locked[1]])),
+        c_out=np.ascontiguousarray(c_out),
+        d_vp=np.ascontiguousarray(d_out[:, 1]),
+        coupling=np.array(plant.link.coupling_N_m, dtype=float),
+        plant_f=plant_f,
+    )
+
+
+def _sos_rows(sections: Sequence[SecondOrderSection]) -> np.ndarray:
+    return np.array([[s.b0, s.b1, s.b2, s.a1, s.a2] for s in sections], dtype=float)
+
+
+def flat_controller(controller: TwoStageController) -> FlatController:
+    """Blocks, settings and the current ``controller.state``."""
+    s1, s2, sup = controller.stage1, controller.stage2, controller.supervisor
+    params = controller.params
+    ctrl_f = np.zeros(K.C_SIZE)
+    ctrl_f[K.C_DECOUPLING] = s1.decoupling_V_per_N_m
+    ctrl_f[K.C_KP] = s2.kp
+    ctrl_f[K.C_VM_MAX] = params.V_m_max
+    ctrl_f[K.C_VP_MAX] = params.V_p_max
+    ctrl_f[K.C_MU_N] = sup.mu * sup.N
+    ctrl_f[K.C_POS_TOL] = sup.position_tol_rad
+    ctrl_f[K.C_DONE_V] = sup.done_v_tip_m_s
+    ctrl_f[K.C_TS] = controller.sample_time_s
+    ctrl_i = np.zeros(K.K_SIZE, dtype=np.int64)
+    ctrl_i[K.K_N] = sup.N
+    ctrl_i[K.K_GUARDED] = int(sup.guarded)
+    ctrl_i[K.K_HOLD] = sup.hold_samples
+    ctrl_i[K.K_BRAKE] = sup.brake_samples
+    ctrl_i[K.K_DONE_HOLD] = sup.done_hold_samples
+    ctrl_i[K.K_TIMEOUT] = sup.stage2_timeout_samples
+    ctrl_i[K.K_STAGE2] = int(controller.stage2_enabled)
+    ctrl_i[K.K_COMPENSATED] = int(COMPENSATED_SUM)
+    ctrl_i[K.K_NF] = len(s2.filters)
+    sos = _sos_rows([s1.outer, s1.c1, s1.c2, *s2.filters])
+    sos_state, window, state_f, state_i = pack_state(controller.state, len(s2.filters), sup.N)
+    return FlatController(sos, ctrl_f, ctrl_i, sos_state, window, state_f, state_i)
+
+
+def pack_state(
+    state: ControllerState, n_filters: int, window_length: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``ControllerState`` -> ``(sos_state, window, state_f, state_i)``."""
+    sos_state = np.zeros((K.SOS_FILTERS + n_filters, 2))
+    sos_state[: K.SOS_FILTERS] = np.array(state.stage1, dtype=float)
+    if state.stage2:
+        sos_state[K.SOS_FILTERS :] = np.array(state.stage2, dtype=float)
+    sup = state.supervisor
+    window = np.zeros(window_length)
+    window[: len(sup.abs_V_m)] = sup.abs_V_m
+    state_f = np.array([state.reference_rad], dtype=float)
+    state_i = np.zeros(K.S_SIZE, dtype=np.int64)
+    state_i[K.S_STAGE] = int(sup.stage)
+    state_i[K.S_SAMPLES] = sup.samples_in_stage
+    state_i[K.S_WLEN] = len(sup.abs_V_m)
+    state_i[K.S_HOLD] = sup.hold_count
+    state_i[K.S_QUIET] = sup.quiet_count
+    state_i[K.S_NEWREF] = int(state.new_reference)
+    return sos_state, window, state_f, state_i
+
+
+def unpack_state(
+    sos_state: np.ndarray, window: np.ndarray, state_f: np.ndarray, state_i: np.ndarray
+) -> ControllerState:
+    """Inverse of ``pack_state``: the kernel's final state as a ``ControllerState``."""
+
+    def pair(row: int) -> tuple[float, float]:
+        return (float(sos_state[row, 0]), float(sos_state[row, 1]))
+
+    n = window.shape[0]
+    head, length = int(state_i[K.S_WHEAD]), int(state_i[K.S_WLEN])
+    abs_V_m = [float(window[(head + i) % n]) for i in range(length)]
+    supervisor = SupervisorState(
+        stage=Stage(int(state_i[K.S_STAGE])),
+        samples_in_stage=int(state_i[K.S_SAMPLES]),
+        abs_V_m=abs_V_m,
+        hold_count=int(state_i[K.S_HOLD]),
+        quiet_count=int(state_i[K.S_QUIET]),
+    )
+    return ControllerState(
+        stage1=(pair(K.SOS_OUTER), pair(K.SOS_C1), pair(K.SOS_C2)),
+        stage2=tuple(pair(row) for row in range(K.SOS_FILTERS, sos_state.shape[0])),
+        supervisor=supervisor,
+        reference_rad=float(state_f[K.F_REF]),
+        new_reference=bool(state_i[K.S_NEWREF]),
+    )
+
+
+def setpoint_arrays(setpoints: Sequence[tuple[float, float]]) -> tuple[np.ndarray, np.ndarray]:
+    """Sorted ``[(time_s, theta_t_rad)]`` -> ``(times, angles)``."""
+    return (np.array([t for t, _ in setpoints], dtype=float), np.array([r for _, r in setpoints], dtype=float))
+
+
+def metric_settings(move_start_s: float, tol_rad: float, residual_window_s: float) -> np.ndarray:
+    q = np.zeros(3)
+    q[K.Q_MOVE_START], q[K.Q_TOL], q[K.Q_WINDOW] = move_start_s, tol_rad, residual_window_s
+    return q
+
+
+def _stack(arrays: Sequence[np.ndarray], shape: tuple[int, ...], dtype: type = float) -> np.ndarray:
+    """Zero-padded stack of ``arrays`` into ``(len(arrays), *shape)``."""
+    out = np.zeros((len(arrays), *shape), dtype=dtype)
+    for i, arr in enumerate(arrays):
+        out[(i, *tuple(slice(0, s) for s in arr.shape))] = arr
+    return out
+
+
+@dataclass(frozen=True)
+class FlatBatch:
+    """The tuples that ``kernel.run_cases`` takes; one row per distinct plant/controller/schedule."""
+
+    plants: tuple[np.ndarray, ...]  # n_modes, a, b, c_out, d_vp, coupling, plant_f
+    controllers: tuple[np.ndarray, ...]  # sos, ctrl_f, ctrl_i, sos_state, window, state_f, state_i
+    references: tuple[np.ndarray, ...]  # sp_t, sp_v, n_sp
+    cases: tuple[np.ndarray, ...]  # plant_idx, ctrl_idx, ref_idx, delay, n_samples
+
+    @property
+    def n_cases(self) -> int:
+        return int(self.cases[0].shape[0])
+
+    @property
+    def max_samples(self) -> int:
+        return int(self.cases[4].max())
+
+
+def flat_batch(
+    plants: Sequence[FlatPlant],
+    controllers: Sequence[FlatController],
+    references: Sequence[tuple[np.ndarray, np.ndarray]],
+    plant_idx: np.ndarray,
+    ctrl_idx: np.ndarray,
+    ref_idx: np.ndarray,
+    delays: np.ndarray,
+    n_samples: np.ndarray,
+) -> FlatBatch:
+    """Stack distinct items (padded) and the per-case indices into a ``FlatBatch``."""
+    m_max = max(p.n_modes for p in plants)
+    n_max = 2 + 2 * m_max
+    plant_t = (
+        np.array([p.n_modes for p in plants], dtype=np.int64),
+        _stack([p.a for p in plants], (2, n_max, n_max)),
+        _stack([p.b for p in plants], (2, n_max, 3)),
+        _stack([p.c_out for p in plants], (4, n_max)),
+        np.stack([p.d_vp for p in plants]),
+        _stack([p.coupling for p in plants], (m_max,)),
+        np.stack([p.plant_f for p in plants]),
+    )
+    rows = max(c.sos.shape[0] for c in controllers)
+    w_max = max(c.window.shape[0] for c in controllers)
+    ctrl_t = (
+        _stack([c.sos for c in controllers], (rows, 5)),
+        np.stack([c.ctrl_f for c in controllers]),
+        np.stack([c.ctrl_i for c in controllers]),
+        _stack([c.sos_state for c in controllers], (rows, 2)),
+        _stack([c.window for c in controllers], (w_max,)),
+        np.stack([c.state_f for c in controllers]),
+        np.stack([c.state_i for c in controllers]),
+    )
+    s_max = max(t.shape[0] for t, _ in references)
+    ref_t = (
+        _stack([t for t, _ in references], (s_max,)),
+        _stack([v for _, v in references], (s_max,)),
+        np.array([t.shape[0] for t, _ in references], dtype=np.int64),
+    )
+    case_t = tuple(np.ascontiguousarray(a, dtype=np.int64) for a in (plant_idx, ctrl_idx, ref_idx, delays, n_samples))
+    return FlatBatch(plant_t, ctrl_t, ref_t, case_t)

@@ -1,0 +1,665 @@
+"""The sampled-data loop of ``simulate`` compiled with numba, metrics included.
+
+One call of ``run_case`` is one run of ``flexlink.sim.simulator.simulate`` with ideal
+sensors: per sample the set-point schedule, the outputs ``C x + D V_p`` (eqs. 8, 9),
+the vibrometer window, ``TwoStageController.step`` (stage 1 eqs. 12, 22-25, stage 2
+eq. 27, the supervisor of Fig. 6 / eq. 20 with both rules), the command delay line and
+``HybridStepper.advance`` (exact ZOH per regime, stick-slip located on the dyadic grid,
+brake). Every operation mirrors the reference in kind and order (same propagators,
+same sums from left to right, same comparisons). With ``blas`` the plant's
+matrix-vector products call the BLAS routine behind numpy's ``@`` (``_gemv``, through
+numba's own ``np.dot`` binding), and the series are bit-identical to the reference's;
+with plain loops (faster) they differ by rounding amplified by the loop gains.
+
+The data come as flat arrays (``flexlink.sim.flatten`` packs them; the index constants
+below name their entries). ``run_cases`` runs a range of cases of a padded batch
+(threads run disjoint ranges at once), computing each plant's propagators in the kernel
+(``dyadic_propagators``: Taylor series at the finest level, then the squarings
+``E <- 2 E + E^2`` of ``E = exp(M h) - I``, which keep full relative accuracy).
+
+All functions are ``cache=True`` (a second process loads the machine code from
+``__pycache__``) and ``nogil=True`` (threads run cases in parallel); the per-sample
+ones also ``_nrt=False`` (see ``HOT``). Keep every jitted function in this module:
+numba's cache does not see changes in other modules.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+from numba.core import cgutils, types
+from numba.extending import intrinsic
+from numba.np import linalg as numba_linalg
+
+HOT = {"cache": True, "nogil": True, "_nrt": False}
+"""Options of the per-sample functions: without numba's reference counting (NRT), which
+would otherwise count every array passed to a helper (two atomic operations each, several
+times the cost of the arithmetic). They allocate nothing; callers pass work buffers."""
+
+# supervisor stages (flexlink.control.supervisor.Stage)
+IDLE, STAGE1, BRAKE, STAGE2, DONE = 0, 1, 2, 3, 4
+# motor regime (HybridStepper): 0 stuck, +/-1 slipping; propagator sets
+STUCK = 0
+SLIP, LOCKED = 0, 1
+
+# plant_f: plant scalars
+P_NKM, P_FC, P_FS, P_VM_MAX, P_VP_MAX, P_WINDOW, P_HUB_PEA = 0, 1, 2, 3, 4, 5, 6
+P_SIZE = 7
+# ctrl_f: controller scalars (C_MU_N is mu * N as the supervisor computes it)
+C_DECOUPLING, C_KP, C_VM_MAX, C_VP_MAX, C_MU_N, C_POS_TOL, C_DONE_V, C_TS = 0, 1, 2, 3, 4, 5, 6, 7
+C_SIZE = 8
+# ctrl_i: controller integers
+K_N, K_GUARDED, K_HOLD, K_BRAKE, K_DONE_HOLD, K_TIMEOUT, K_STAGE2, K_COMPENSATED, K_NF = 0, 1, 2, 3, 4, 5, 6, 7, 8
+K_SIZE = 9
+# sos rows: outer loop C, servo C1, C2, then the stage-2 filters F_i; columns b0 b1 b2 a1 a2
+SOS_OUTER, SOS_C1, SOS_C2, SOS_FILTERS = 0, 1, 2, 3
+# state_i / state_f: controller state besides the block states and the |V_m| window
+S_STAGE, S_SAMPLES, S_WLEN, S_WHEAD, S_HOLD, S_QUIET, S_NEWREF = 0, 1, 2, 3, 4, 5, 6
+S_SIZE = 7
+F_REF = 0
+# metric_q: metric settings; metrics: run_metrics fields
+Q_MOVE_START, Q_TOL, Q_WINDOW = 0, 1, 2
+M_SWITCH, M_SETTLING, M_RESIDUAL, M_FINAL_ERROR, M_PEAK_VM, M_PEAK_VP = 0, 1, 2, 3, 4, 5
+M_SIZE = 6
+# series rows: float signals, then int8 signals
+R_THETA_M, R_THETA_T, R_GAMMA, R_V_TIP, R_V_M, R_V_P, R_REF = 0, 1, 2, 3, 4, 5, 6
+R_FLOAT_SIZE = 7
+R_VALID, R_BRAKE, R_STAGE = 0, 1, 2
+R_INT_SIZE = 3
+
+SETPOINT_SLACK_S = 1e-12  # simulate() applies a set-point when t_sp <= t_k + 1e-12
+
+
+# ----------------------------------------------------------------------------- controller
+
+
+@njit(**HOT)
+def _sos_step(sos, state, row, u):
+    """``SecondOrderSection.step``: transposed direct form II, state updated in place."""
+    y = sos[row, 0] * u + state[row, 0]
+    s1 = sos[row, 1] * u - sos[row, 3] * y + state[row, 1]
+    s2 = sos[row, 2] * u - sos[row, 4] * y
+    state[row, 0] = s1
+    state[row, 1] = s2
+    return y
+
+
+@njit(**HOT)
+def _clip(value, limit):
+    """``controller._clip``."""
+    if value > limit:
+        return limit
+    if value < -limit:
+        return -limit
+    return value
+
+
+@njit(**HOT)
+def _enter(state_i, stage):
+    """``SupervisorState.enter``."""
+    state_i[S_STAGE] = stage
+    state_i[S_SAMPLES] = 0
+    state_i[S_WLEN] = 0
+    state_i[S_WHEAD] = 0
+    state_i[S_HOLD] = 0
+    state_i[S_QUIET] = 0
+
+
+@njit(**HOT)
+def window_sum(window, head, length, capacity, compensated):
+    """Python's ``sum(list)`` of the ring buffer, oldest first (Neumaier-compensated on Python >= 3.12)."""
+    total = 0.0
+    comp = 0.0
+    i = head
+    for _ in range(length):
+        v = window[i]
+        i += 1
+        if i == capacity:
+            i = 0
+        if compensated:
+            t = total + v
+            if abs(total) >= abs(v):
+                comp += (total - t) + v
+            else:
+                comp += (v - t) + total
+            total = t
+        else:
+            total += v
+    if compensated and comp != 0.0 and np.isfinite(comp):
+        total += comp
+    return total
+
+
+@njit(**HOT)
+def _motor_settled(ctrl_f, ctrl_i, state_i, window, V_m):
+    """``Supervisor.motor_settled``, eq. (20): mean of the last N ``|V_m|`` <= mu."""
+    n = ctrl_i[K_N]
+    length = state_i[S_WLEN]
+    head = state_i[S_WHEAD]
+    if length < n:
+        slot = head + length
+        window[slot - n if slot >= n else slot] = abs(V_m)
+        length += 1
+        state_i[S_WLEN] = length
+    else:
+        window[head] = abs(V_m)
+        head = head + 1 if head + 1 < n else 0
+        state_i[S_WHEAD] = head
+    if length != n:
+        return False
+    return window_sum(window, head, length, n, ctrl_i[K_COMPENSATED]) <= ctrl_f[C_MU_N]
+
+
+@njit(**HOT)
+def _should_switch(ctrl_f, ctrl_i, state_i, window, V_m, position_error_rad, v_tip_valid):
+    """``Supervisor.should_switch``: eq. (20) alone (paper) or held near the target (guarded)."""
+    settled = _motor_settled(ctrl_f, ctrl_i, state_i, window, V_m)
+    if not ctrl_i[K_GUARDED]:
+        return settled
+    if settled and abs(position_error_rad) <= ctrl_f[C_POS_TOL] and v_tip_valid:
+        state_i[S_HOLD] += 1
+    else:
+        state_i[S_HOLD] = 0
+    return state_i[S_HOLD] >= ctrl_i[K_HOLD]
+
+
+@njit(**HOT)
+def _vibration_gone(ctrl_f, ctrl_i, state_i, v_tip, valid):
+    """``Supervisor.vibration_gone``."""
+    if valid and abs(v_tip) <= ctrl_f[C_DONE_V]:
+        state_i[S_QUIET] += 1
+    else:
+        state_i[S_QUIET] = 0
+    return state_i[S_QUIET] >= ctrl_i[K_DONE_HOLD] or state_i[S_SAMPLES] >= ctrl_i[K_TIMEOUT]
+
+
+@njit(**HOT)
+def set_reference(state_f, state_i, theta_t_ref_rad):
+    """``TwoStageController.set_reference``."""
+    if state_i[S_STAGE] == STAGE1 and not state_i[S_NEWREF]:
+        state_f[F_REF] = theta_t_ref_rad
+        return
+    if theta_t_ref_rad != state_f[F_REF] or state_i[S_STAGE] == IDLE:
+        state_f[F_REF] = theta_t_ref_rad
+        state_i[S_NEWREF] = 1
+
+
+@njit(**HOT)
+def controller_step(sos, ctrl_f, ctrl_i, sos_state, window, state_f, state_i, theta_m, gamma_coup, v_tip, valid):
+    """``TwoStageController.step`` -> ``(V_m, V_p, brake, stage)``."""
+    if state_i[S_NEWREF]:
+        state_i[S_NEWREF] = 0
+        if state_i[S_STAGE] != STAGE1:  # a new move restarts the outer loop's integrator C(s)
+            sos_state[SOS_OUTER, 0] = 0.0
+            sos_state[SOS_OUTER, 1] = 0.0
+        _enter(state_i, STAGE1)
+    elif state_i[S_STAGE] == BRAKE and state_i[S_SAMPLES] >= ctrl_i[K_BRAKE]:
+        _enter(state_i, STAGE2 if ctrl_i[K_STAGE2] else DONE)
+        for i in range(ctrl_i[K_NF]):
+            sos_state[SOS_FILTERS + i, 0] = 0.0
+            sos_state[SOS_FILTERS + i, 1] = 0.0
+    V_m = 0.0
+    V_p = 0.0
+    brake = True
+    stage = state_i[S_STAGE]
+    if stage == STAGE1:
+        brake = False
+        reference_rad = state_f[F_REF]
+        correction = _sos_step(sos, sos_state, SOS_OUTER, gamma_coup)  # eq. (25)
+        theta_m_ref = reference_rad - correction
+        u1 = _sos_step(sos, sos_state, SOS_C1, theta_m_ref - theta_m)  # eqs. (22)-(23)
+        u2 = _sos_step(sos, sos_state, SOS_C2, theta_m)
+        V_m = u1 - u2 + gamma_coup * ctrl_f[C_DECOUPLING]  # eq. (12)
+        V_m = _clip(V_m, ctrl_f[C_VM_MAX])
+        if _should_switch(ctrl_f, ctrl_i, state_i, window, V_m, reference_rad - theta_m, valid):
+            _enter(state_i, BRAKE)
+            V_m = 0.0
+            brake = True
+    elif stage == STAGE2:
+        if valid:
+            total = 0.0
+            for i in range(ctrl_i[K_NF]):
+                total += _sos_step(sos, sos_state, SOS_FILTERS + i, v_tip)
+            V_p = -ctrl_f[C_KP] * total  # eq. (27)
+        if _vibration_gone(ctrl_f, ctrl_i, state_i, v_tip, valid):
+            _enter(state_i, DONE)
+            V_p = 0.0
+    state_i[S_SAMPLES] += 1
+    return V_m, _clip(V_p, ctrl_f[C_VP_MAX]), brake, state_i[S_STAGE]
+
+
+# ----------------------------------------------------------------------------- plant
+
+
+@intrinsic
+def _gemv(typingctx, matrix, vector, out):
+    """``out = matrix @ vector`` through numba's BLAS binding, the one ``np.dot`` uses (no NRT needed)."""
+    numba_linalg.ensure_blas()
+    if not (isinstance(matrix, types.Array) and matrix.layout == "C" and matrix.ndim == 2):
+        raise TypeError("_gemv needs a C-contiguous 2-d matrix")
+
+    def codegen(context, builder, sig, args):
+        mat = context.make_array(sig.args[0])(context, builder, args[0])
+        vec = context.make_array(sig.args[1])(context, builder, args[1])
+        res = context.make_array(sig.args[2])(context, builder, args[2])
+        shapes = cgutils.unpack_tuple(builder, mat.shape)
+        numba_linalg.call_xxgemv(context, builder, True, sig.args[0], shapes, mat.data, vec.data, res.data)
+        return context.get_dummy_value()
+
+    return types.none(matrix, vector, out), codegen
+
+
+@njit(**HOT)
+def _propagate(phis, gams, regime_set, level, x, V_m, V_p, gamma_f, out, work, blas):
+    """``out = Phi_level @ x + Gamma_level @ [V_m, V_p, gamma_f]``.
+
+    ``blas``: the BLAS products of ``np.dot``, bit-identical to ``HybridStepper``'s numpy
+    products; otherwise plain loops, each row summed left to right, four rows at a time.
+    """
+    n = x.shape[0]
+    if blas:
+        u = work[2, :3]
+        u[0] = V_m
+        u[1] = V_p
+        u[2] = gamma_f
+        _gemv(phis[regime_set, level], x, work[0])
+        _gemv(gams[regime_set, level], u, work[1])
+        for i in range(n):
+            out[i] = work[0, i] + work[1, i]
+        return
+    i = 0
+    while i + 4 <= n:
+        a0 = 0.0
+        a1 = 0.0
+        a2 = 0.0
+        a3 = 0.0
+        for j in range(n):
+            xj = x[j]
+            a0 += phis[regime_set, level, i, j] * xj
+            a1 += phis[regime_set, level, i + 1, j] * xj
+            a2 += phis[regime_set, level, i + 2, j] * xj
+            a3 += phis[regime_set, level, i + 3, j] * xj
+        out[i] = a0
+        out[i + 1] = a1
+        out[i + 2] = a2
+        out[i + 3] = a3
+        i += 4
+    while i < n:
+        a0 = 0.0
+        for j in range(n):
+            a0 += phis[regime_set, level, i, j] * x[j]
+        out[i] = a0
+        i += 1
+    for i in range(n):
+        g = gams[regime_set, level, i, 0] * V_m + gams[regime_set, level, i, 1] * V_p
+        out[i] = out[i] + (g + gams[regime_set, level, i, 2] * gamma_f)
+
+
+@njit(**HOT)
+def _copy(src, dst):
+    for i in range(src.shape[0]):
+        dst[i] = src[i]
+
+
+@njit(**HOT)
+def _drive_torque(plant_f, coupling, x, V_m, V_p):
+    """``HybridStepper.drive_torque``: ``n K_m V_m - Gamma_hub`` [N m]."""
+    acc = 0.0
+    for i in range(coupling.shape[0]):
+        acc += coupling[i] * x[2 + 2 * i]
+    return plant_f[P_NKM] * V_m - (acc + plant_f[P_HUB_PEA] * V_p)
+
+
+@njit(**HOT)
+def _leave_rest(plant_f, coupling, x, V_m, V_p):
+    torque = _drive_torque(plant_f, coupling, x, V_m, V_p)
+    if abs(torque) > plant_f[P_FS]:
+        return 1 if torque > 0 else -1
+    return STUCK
+
+
+@njit(**HOT)
+def _advance_with_events(phis, gams, plant_f, coupling, x, x_try, work, blas, regime, V_m, V_p):
+    """``HybridStepper._advance_with_events``: regime changes bracketed on the dyadic grid."""
+    levels = phis.shape[1] - 1
+    full = 1 << levels
+    fc = plant_f[P_FC]
+    fs = plant_f[P_FS]
+    j = 0
+    cap = full
+    while j < full:
+        low = j & -j
+        size = min(cap, low if low != 0 else full)
+        level = levels
+        s = size
+        while s > 1:
+            s >>= 1
+            level -= 1
+        _propagate(phis, gams, LOCKED if regime == STUCK else SLIP, level, x, V_m, V_p, regime * fc, x_try, work, blas)
+        if regime == STUCK:
+            event = abs(_drive_torque(plant_f, coupling, x_try, V_m, V_p)) > fs
+        else:
+            event = x_try[1] * regime <= 0.0
+        if not event:
+            _copy(x_try, x)
+            j += size
+            continue
+        if size > 1:
+            cap = size // 2
+            continue
+        _copy(x_try, x)
+        j += 1
+        cap = full
+        if regime == STUCK:
+            regime = 1 if _drive_torque(plant_f, coupling, x, V_m, V_p) > 0 else -1
+        else:
+            x[1] = 0.0
+            regime = _leave_rest(plant_f, coupling, x, V_m, V_p)
+    return regime
+
+
+@njit(**HOT)
+def advance(phis, gams, plant_f, coupling, frictionless, x, x_try, work, blas, regime, V_m, V_p, braked):
+    """``HybridStepper.advance`` in place on ``x``; returns the new regime."""
+    vm_max = plant_f[P_VM_MAX]
+    vp_max = plant_f[P_VP_MAX]
+    if -vm_max > V_m:  # min(max(V, -limit), limit) as Python evaluates it
+        V_m = -vm_max
+    if vm_max < V_m:
+        V_m = vm_max
+    if -vp_max > V_p:
+        V_p = -vp_max
+    if vp_max < V_p:
+        V_p = vp_max
+    if braked:
+        x[1] = 0.0
+        _propagate(phis, gams, LOCKED, 0, x, V_m, V_p, 0.0, x_try, work, blas)
+        _copy(x_try, x)
+        return STUCK
+    if frictionless:
+        new_regime = 1 if x[1] >= 0 else -1
+        _propagate(phis, gams, SLIP, 0, x, V_m, V_p, 0.0, x_try, work, blas)
+        _copy(x_try, x)
+        return new_regime
+    if regime == STUCK or x[1] == 0.0:
+        regime = _leave_rest(plant_f, coupling, x, V_m, V_p)
+        if regime == STUCK and x[1] != 0.0:
+            x[1] = 0.0
+    return _advance_with_events(phis, gams, plant_f, coupling, x, x_try, work, blas, regime, V_m, V_p)
+
+
+@njit(cache=True, nogil=True)
+def dyadic_propagators(a, b, dt, phis, gams):
+    """ZOH propagators over ``dt / 2^k`` into ``phis[k]`` (n, n) and ``gams[k]`` (n, m), k = 0..levels.
+
+    ``E(h) = exp(M h) - I`` of the augmented ``M = [[A, B], [0, 0]]`` (only its top n
+    rows are non-zero): a Taylor series where ``|M h|_1 <= 1/2``, then
+    ``E(2h) = 2 E(h) + E(h)^2`` level by level, so ``Phi = I + E[:, :n]``, ``Gamma = E[:, n:]``.
+    """
+    levels = phis.shape[0] - 1
+    n = a.shape[0]
+    width = n + b.shape[1]
+    h = dt / 2.0**levels
+    m_top = np.zeros((n, width))
+    m_top[:, :n] = a
+    m_top[:, n:] = b
+    norm = 0.0
+    for j in range(width):
+        col = 0.0
+        for i in range(n):
+            col += abs(m_top[i, j])
+        norm = max(norm, col)
+    extra = 0
+    while norm * h > 0.5:
+        h *= 0.5
+        extra += 1
+    m_top *= h
+    e = m_top.copy()
+    term = m_top.copy()
+    nxt = np.empty((n, width))
+    for order in range(2, 40):
+        biggest_term = 0.0
+        biggest_e = 0.0
+        for i in range(n):
+            for j in range(width):
+                acc = 0.0
+                for p in range(n):
+                    acc += term[i, p] * m_top[p, j]
+                nxt[i, j] = acc / order
+        term[:, :] = nxt
+        for i in range(n):
+            for j in range(width):
+                e[i, j] += term[i, j]
+                biggest_term = max(biggest_term, abs(term[i, j]))
+                biggest_e = max(biggest_e, abs(e[i, j]))
+        if biggest_term <= 1e-18 * biggest_e:
+            break
+    for step in range(extra + levels + 1):
+        if step >= extra:
+            k = levels - (step - extra)
+            for i in range(n):
+                for j in range(n):
+                    phis[k, i, j] = e[i, j] + (1.0 if i == j else 0.0)
+                for j in range(n, width):
+                    gams[k, i, j - n] = e[i, j]
+            if k == 0:
+                break
+        for i in range(n):
+            for j in range(width):
+                acc = 0.0
+                for p in range(n):
+                    acc += e[i, p] * e[p, j]
+                nxt[i, j] = 2.0 * e[i, j] + acc
+        e[:, :] = nxt
+
+
+# ----------------------------------------------------------------------------- loop
+
+
+@njit(**HOT)
+def _nan_max(current, value):
+    """Running ``np.max``: NaN wins."""
+    if current != current:
+        return current
+    if value != value or value > current:
+        return value
+    return current
+
+
+@njit(cache=True, nogil=True)
+def work_buffers(n_states, delay):
+    """Scratch arrays of ``run_case``: ``(x_try, work, outputs, pending V_m, V_p, brake)``."""
+    queue = max(delay, 1)
+    return (
+        np.zeros(n_states),
+        np.zeros((3, max(n_states, 4))),
+        np.zeros(4),
+        np.zeros(queue),
+        np.zeros(queue),
+        np.ones(queue, dtype=np.bool_),
+    )
+
+
+@njit(**HOT)
+def run_case(plant, ctrl, state, schedule, x, n_samples, delay, metric_q, blas, record, out, buffers):
+    """One run of ``simulate`` with ideal sensors; ``x`` and the ``state`` arrays are updated in place.
+
+    ``plant = (phis, gams, c_out, d_vp, coupling, plant_f)`` (propagators ``[SLIP, LOCKED]``
+    by dyadic level), ``ctrl = (sos, ctrl_f, ctrl_i)``, ``state = (sos_state, window,
+    state_f, state_i)``, ``schedule = (sp_t, sp_v)`` sorted set-points, ``out =
+    (series_f, series_i, metrics)``: with ``record`` the signals go to ``series_f[R_*, k]``
+    and ``series_i[R_*, k]``; the ``run_metrics`` fields always go to ``metrics[M_*]``.
+    ``buffers`` from ``work_buffers(n, delay)``.
+    """
+    phis, gams, c_out, d_vp, coupling, plant_f = plant
+    sos, ctrl_f, ctrl_i = ctrl
+    sos_state, window, state_f, state_i = state
+    sp_t, sp_v = schedule
+    series_f, series_i, metrics = out
+    n = x.shape[0]
+    ts = ctrl_f[C_TS]
+    window_rad = plant_f[P_WINDOW]
+    frictionless = plant_f[P_FC] == 0.0 and plant_f[P_FS] == 0.0
+    x_try, work, outputs, pending_vm, pending_vp, pending_brake = buffers
+    for i in range(pending_vm.shape[0]):  # the rig sees zero voltages and the brake until the first command
+        pending_vm[i] = 0.0
+        pending_vp[i] = 0.0
+        pending_brake[i] = True
+    n_sp = sp_t.shape[0]
+
+    # metrics of the last move: its target is the set-point in force at the last sample
+    t_last = (n_samples - 1) * ts
+    target = sp_v[0]
+    for i in range(n_sp):
+        if sp_t[i] <= t_last + SETPOINT_SLACK_S:
+            target = sp_v[i]
+    move_start = metric_q[Q_MOVE_START]
+    tol = metric_q[Q_TOL]
+    tail_start = t_last - metric_q[Q_WINDOW]
+    first_brake = -1
+    last_outside = -1
+    residual = -1.0
+    peak_vm = -1.0
+    peak_vp = -1.0
+    theta_t = 0.0
+
+    regime = STUCK
+    next_sp = 0
+    aim = sp_v[0]
+    vp_applied = 0.0
+    for k in range(n_samples):
+        t = k * ts
+        while next_sp < n_sp and sp_t[next_sp] <= t + SETPOINT_SLACK_S:
+            aim = sp_v[next_sp]
+            set_reference(state_f, state_i, aim)
+            next_sp += 1
+        # outputs C x + D[:, 1] V_p (theta_m, Gamma_coup, theta_t, v_tip)
+        if blas:
+            _gemv(c_out, x, outputs)
+        else:
+            acc0 = 0.0
+            acc1 = 0.0
+            acc2 = 0.0
+            acc3 = 0.0
+            for j in range(n):
+                acc0 += c_out[0, j] * x[j]
+                acc1 += c_out[1, j] * x[j]
+                acc2 += c_out[2, j] * x[j]
+                acc3 += c_out[3, j] * x[j]
+            outputs[0], outputs[1], outputs[2], outputs[3] = acc0, acc1, acc2, acc3
+        theta_m = outputs[0] + d_vp[0] * vp_applied
+        gamma_coup = outputs[1] + d_vp[1] * vp_applied
+        theta_t = outputs[2] + d_vp[2] * vp_applied
+        v_tip = outputs[3] + d_vp[3] * vp_applied
+        valid = abs(theta_t - aim) <= window_rad  # IdealSensors
+        V_m, V_p, brake, stage = controller_step(
+            sos,
+            ctrl_f,
+            ctrl_i,
+            sos_state,
+            window,
+            state_f,
+            state_i,
+            theta_m,
+            gamma_coup,
+            v_tip if valid else 0.0,
+            valid,
+        )
+        if record:
+            series_f[R_THETA_M, k] = theta_m
+            series_f[R_THETA_T, k] = theta_t
+            series_f[R_GAMMA, k] = gamma_coup
+            series_f[R_V_TIP, k] = v_tip
+            series_f[R_V_M, k] = V_m
+            series_f[R_V_P, k] = V_p
+            series_f[R_REF, k] = aim
+            series_i[R_VALID, k] = 1 if valid else 0
+            series_i[R_BRAKE, k] = 1 if brake else 0
+            series_i[R_STAGE, k] = stage
+        if stage == BRAKE and first_brake < 0:
+            first_brake = k
+        if t >= move_start and abs(theta_t - target) > tol:
+            last_outside = k
+        if t >= tail_start:
+            residual = _nan_max(residual, abs(v_tip))
+        peak_vm = _nan_max(peak_vm, abs(V_m))
+        peak_vp = _nan_max(peak_vp, abs(V_p))
+        # command delay line, then the rig over [t_k, t_k+1)
+        if delay == 0:
+            vm_applied, vp_applied, brake_applied = V_m, V_p, brake
+        else:
+            slot = k % delay
+            vm_applied, vp_applied, brake_applied = pending_vm[slot], pending_vp[slot], pending_brake[slot]
+            pending_vm[slot], pending_vp[slot], pending_brake[slot] = V_m, V_p, brake
+        regime = advance(
+            phis,
+            gams,
+            plant_f,
+            coupling,
+            frictionless,
+            x,
+            x_try,
+            work,
+            blas,
+            regime,
+            vm_applied,
+            vp_applied,
+            brake_applied,
+        )
+        # what the amplifier delivers (simulate: the strain reading sees the clipped V_p)
+        if -plant_f[P_VP_MAX] > vp_applied:
+            vp_applied = -plant_f[P_VP_MAX]
+        if plant_f[P_VP_MAX] < vp_applied:
+            vp_applied = plant_f[P_VP_MAX]
+
+    metrics[M_SWITCH] = first_brake * ts if first_brake >= 0 else np.nan
+    if last_outside < 0:
+        metrics[M_SETTLING] = 0.0
+    elif last_outside == n_samples - 1:
+        metrics[M_SETTLING] = np.nan
+    else:
+        metrics[M_SETTLING] = (last_outside + 1) * ts - move_start
+    metrics[M_RESIDUAL] = residual
+    metrics[M_FINAL_ERROR] = theta_t - target
+    metrics[M_PEAK_VM] = peak_vm
+    metrics[M_PEAK_VP] = peak_vp
+
+
+# ----------------------------------------------------------------------------- batches
+
+
+@njit(cache=True, nogil=True)
+def _batch_case(case, row, batch, levels, metric_q, blas, record, out):
+    """Case ``case`` of a padded batch (``flexlink.sim.flatten.FlatBatch``) into row ``row`` of ``out``."""
+    plants, controllers, references, cases = batch
+    n_modes, a_mats, b_mats, c_outs, d_vps, couplings, plant_fs = plants
+    sos_all, ctrl_fs, ctrl_is, sos_states, windows, state_fs, state_is = controllers
+    sp_ts, sp_vs, n_sps = references
+    plant_idx, ctrl_idx, ref_idx, delays, n_samples = cases
+    series_f, series_i, metrics = out
+    p = plant_idx[case]
+    c = ctrl_idx[case]
+    r = ref_idx[case]
+    m = n_modes[p]
+    n = 2 + 2 * m
+    phis = np.empty((2, levels + 1, n, n))
+    gams = np.empty((2, levels + 1, n, b_mats.shape[3]))
+    for regime_set in (SLIP, LOCKED):
+        a = a_mats[p, regime_set, :n, :n].copy()
+        b = b_mats[p, regime_set, :n, :].copy()
+        dyadic_propagators(a, b, ctrl_fs[c, C_TS], phis[regime_set], gams[regime_set])
+    plant = (phis, gams, c_outs[p, :, :n].copy(), d_vps[p].copy(), couplings[p, :m].copy(), plant_fs[p].copy())
+    ctrl = (sos_all[c].copy(), ctrl_fs[c].copy(), ctrl_is[c].copy())
+    state = (sos_states[c].copy(), windows[c].copy(), state_fs[c].copy(), state_is[c].copy())
+    schedule = (sp_ts[r, : n_sps[r]].copy(), sp_vs[r, : n_sps[r]].copy())
+    row_out = (series_f[row] if record else series_f[0], series_i[row] if record else series_i[0], metrics[row])
+    buffers = work_buffers(n, delays[case])
+    x = np.zeros(n)
+    run_case(plant, ctrl, state, schedule, x, n_samples[case], delays[case], metric_q, blas, record, row_out, buffers)
+
+
+@njit(cache=True, nogil=True)
+def run_cases(lo, hi, offset, batch, levels, metric_q, blas, record, out):
+    """Cases ``lo..hi-1`` one after the other into rows ``case - offset`` (threads run disjoint ranges)."""
+    for case in range(lo, hi):
+        _batch_case(case, case - offset, batch, levels, metric_q, blas, record, out)
