@@ -68,10 +68,14 @@ class SlowAt:
     def __init__(self, clock, slow, cost):
         self.clock, self.slow, self.cost = clock, slow, cost
         self.calls = []
+        self.missed = []
         self.tripped = False
 
     def set_reference(self, theta):
         pass
+
+    def advance_missed(self, n):
+        self.missed.append(n)
 
     def trip(self):
         self.tripped = True
@@ -114,6 +118,8 @@ def test_overrun_policies(plant, stepper, policy, expected):
     # catch-up: cycle 11, run at 12.5, also wrote its command after the deadline of cycle 12
     assert report.stats.overruns == (1 if policy == "skip" else 2)
     assert report.stats.skipped == (1 if policy == "skip" else 0)
+    # the controller's discrete time still covers the skipped deadline
+    assert sum(ctrl.missed) == report.stats.skipped
     assert report.stats.cycles == 20 - report.stats.skipped
 
 

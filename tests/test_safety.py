@@ -273,3 +273,26 @@ def test_policy_covers_every_code_and_stage():
 def test_config_errors_name_the_field(field, value):
     with pytest.raises(ValueError, match=f"safety.{field}"):
         SafetyConfig(**{field: value})
+
+
+def test_skipped_deadlines_advance_stage1_on_the_last_readings():
+    """advance_missed(n) steps the controller n times on the last good readings, sending nothing."""
+    params = paper_controller_parameters()
+    safety = SafetySupervisor(TwoStageController(params))
+    bare = TwoStageController(params)
+    safety.set_reference(0.5)
+    bare.set_reference(0.5)
+    readings = [(0.001 * k, 0.05 * np.sin(k / 7)) for k in range(30)]
+    for k, (th, ga) in enumerate(readings):
+        out = safety.step(RigReading.at(k * 1e-3, th, ga), k * 1e-3)
+        ref = bare.step(Measurement(th, ga, 0.0, False), allow_switch=False)
+        assert out.command.V_m == ref.V_m
+    safety.advance_missed(3)
+    for _ in range(3):
+        bare.step(Measurement(readings[-1][0], readings[-1][1], 0.0, False), allow_switch=False)
+    assert safety.controller.snapshot().stage1 == bare.snapshot().stage1
+    # outside stage 1 nothing is advanced
+    safety.trip()
+    before = safety.controller.snapshot().stage1
+    safety.advance_missed(5)
+    assert safety.controller.snapshot().stage1 == before

@@ -201,6 +201,20 @@ class SafetySupervisor:
         """New tip set-point [rad]; discarded if a safe stop, a fault or a re-arm comes first."""
         self.controller.set_reference(theta_t_ref_rad)
 
+    def advance_missed(self, n_samples: int) -> None:
+        """Advance stage 1 over ``n_samples`` skipped deadlines on the last good readings.
+
+        No command goes out for them. The discrete blocks assume one step per sample:
+        a dropped sample of ``C(s)``'s integral of ``Gamma_coup`` (up to ``0.4 N m x Ts``
+        mid-move) never comes back and at rest leaves the motor off its set-point by
+        ``Kc lambda`` times it. The switch to stage 2 is not taken on these steps.
+        """
+        if self.state.latched or self.controller.stage != Stage.STAGE1:
+            return
+        m = Measurement(self.state.theta_m_last, self.state.gamma_coup_last, 0.0, False)
+        for _ in range(n_samples):
+            self.controller.step(m, allow_switch=False)
+
     def trip(self, code: FaultCode = FaultCode.EXTERNAL) -> None:
         """Latch a FAULT from outside; the next ``step`` outputs the safe command."""
         if not self.state.latched:

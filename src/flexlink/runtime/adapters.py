@@ -37,6 +37,10 @@ class CycleController(Protocol):
 
     def step(self, sample: RigSample, now_s: float, overrun: bool) -> CycleOutput: ...
 
+    def advance_missed(self, n_samples: int) -> None:
+        """Keep the controller's discrete time base over deadlines the loop skipped."""
+        ...
+
     def trip(self) -> None:
         """Latch a fault from outside (the loop's ``fault`` overrun policy)."""
         ...
@@ -56,6 +60,9 @@ class SafetyController:
 
     def trip(self) -> None:
         self.safety.trip(FaultCode.EXTERNAL)
+
+    def advance_missed(self, n_samples: int) -> None:
+        self.safety.advance_missed(n_samples)
 
     @staticmethod
     def fault_name(fault: int) -> str:

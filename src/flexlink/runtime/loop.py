@@ -13,6 +13,8 @@ reaction applies:
 - ``skip`` (default): the deadlines already missed are dropped; the loop runs the
   most recent passed deadline at once and keeps to the ``t0 + k Ts`` grid
   afterwards. The plant does not wait (a ``SimRig`` advances with the held command).
+  The controller's discrete state is still advanced over the skipped samples on the
+  last readings (``advance_missed``, no command sent), so the integrators keep time.
 - ``catch-up``: every missed deadline still gets its cycle, back to back, until the
   loop is on time again (keeps the sample count; each late cycle reads the newest
   sensors).
@@ -236,6 +238,7 @@ def run_loop(
                     skipped = max(0, k_now - k - 1)
                     skipped_total += skipped
                     k += skipped
+                    controller.advance_missed(skipped)
             k += 1
             if out.stage == Stage.FAULT:
                 if not fault_cycles:
