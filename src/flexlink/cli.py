@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 import time
 import tomllib
@@ -105,6 +106,7 @@ def build_parser() -> tuple[argparse.ArgumentParser, dict[str, Callable[[argpars
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """Run one subcommand; user errors print one line (``FLEXLINK_DEBUG=1`` shows the traceback)."""
     parser, runners = build_parser()
     args = parser.parse_args(argv)
     if args.command is None:
@@ -123,6 +125,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         PermissionError,
         tomllib.TOMLDecodeError,
     ) as exc:
+        if os.environ.get("FLEXLINK_DEBUG"):
+            raise
         print(f"flexlink {args.command}: error: {exc}", file=sys.stderr)
         return 2
 
