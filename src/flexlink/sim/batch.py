@@ -31,7 +31,7 @@ from flexlink.sim import flatten
 from flexlink.sim import kernel as K
 from flexlink.sim.metrics import RESIDUAL_WINDOW_S, SETTLING_TOL_RAD, RunMetrics
 from flexlink.sim.result import SimulationResult
-from flexlink.sim.simulator import IdealSensors, SensorModel, SetPoints, normalise_setpoints
+from flexlink.sim.simulator import IdealSensors, SensorModel, SetPoints, normalise_setpoints, prepare_run
 from flexlink.sim.stepper import HybridStepper
 
 BACKENDS = ("threads", "processes")
@@ -108,39 +108,27 @@ def compile_case(
     command_delay_samples: int = 0,
 ) -> CompiledCase:
     """Check and pack the arguments of ``simulate`` (same checks, same messages)."""
-    if not (math.isfinite(duration_s) and duration_s > 0):
-        raise ValueError(f"duration_s must be a positive number of seconds, got {duration_s!r}")
-    setpoints = normalise_setpoints(reference)
-    ts = controller.sample_time_s
-    if stepper is None:
-        stepper = HybridStepper(plant, ts)
-    elif stepper.sample_time_s != ts or stepper.plant is not plant:
-        raise ValueError("stepper was built for another plant or sample time")
-    n_samples = round(duration_s / ts) + 1
-    x = np.zeros(plant.n_states) if x0 is None else np.array(x0, dtype=float)
-    if x.shape != (plant.n_states,):
-        raise ValueError(f"x0 must have {plant.n_states} entries, got {x.shape}")
+    run = prepare_run(plant, controller, reference, duration_s, x0, stepper, command_delay_samples)
     if sensors is not None and type(sensors) is not IdealSensors:
         raise ValueError(
             "sensors: the compiled kernel supports only ideal sensors (None or IdealSensors), "
             f"got {type(sensors).__name__}; use flexlink.sim.simulator.simulate for other sensor models"
         )
-    _check_run(duration_s, command_delay_samples)
     fp = flatten.flat_plant(plant, None if sensors is None else sensors.window_rad)
     fc = flatten.flat_controller(controller)
-    # the stepper's own propagators (private attributes of HybridStepper), exactly as simulate() uses them
-    slip, locked = stepper.propagators
+    # the stepper's own propagators, exactly as simulate() uses them
+    slip, locked = run.stepper.propagators
     phis = np.ascontiguousarray(np.stack([slip[0], locked[0]]))
     gams = np.ascontiguousarray(np.stack([slip[1], locked[1]]))
     return CompiledCase(
         plant=(phis, gams, fp.c_out, fp.d_vp, fp.coupling, fp.plant_f),
         ctrl=(fc.sos, fc.ctrl_f, fc.ctrl_i),
         state=(fc.sos_state, fc.window, fc.state_f, fc.state_i),
-        schedule=flatten.setpoint_arrays(setpoints),
-        x=np.ascontiguousarray(x),
-        n_samples=n_samples,
+        schedule=flatten.setpoint_arrays(run.setpoints),
+        x=np.ascontiguousarray(run.x),
+        n_samples=run.n_samples,
         delay=int(command_delay_samples),
-        sample_time_s=ts,
+        sample_time_s=controller.sample_time_s,
     )
 
 

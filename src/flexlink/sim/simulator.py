@@ -58,6 +58,42 @@ def normalise_setpoints(reference: SetPoints) -> list[tuple[float, float]]:
     return sorted(pairs)
 
 
+@dataclass(frozen=True)
+class RunSetup:
+    """Checked arguments of one run, shared by ``simulate`` and the compiled kernel."""
+
+    setpoints: list[tuple[float, float]]
+    stepper: HybridStepper
+    n_samples: int
+    x: np.ndarray
+
+
+def prepare_run(
+    plant: FlexibleLinkPlant,
+    controller: TwoStageController,
+    reference: SetPoints,
+    duration_s: float,
+    x0: np.ndarray | None,
+    stepper: HybridStepper | None,
+    command_delay_samples: int,
+) -> RunSetup:
+    """Check ``simulate``'s arguments; errors name the argument."""
+    if not (math.isfinite(duration_s) and duration_s > 0):
+        raise ValueError(f"duration_s must be a positive number of seconds, got {duration_s!r}")
+    setpoints = normalise_setpoints(reference)
+    ts = controller.sample_time_s
+    if stepper is None:
+        stepper = HybridStepper(plant, ts)
+    elif stepper.sample_time_s != ts or stepper.plant is not plant:
+        raise ValueError("stepper was built for another plant or sample time")
+    x = np.zeros(plant.n_states) if x0 is None else np.array(x0, dtype=float)
+    if x.shape != (plant.n_states,):
+        raise ValueError(f"x0 must have {plant.n_states} entries, got {x.shape}")
+    if int(command_delay_samples) != command_delay_samples or command_delay_samples < 0:
+        raise ValueError(f"command_delay_samples must be an integer >= 0, got {command_delay_samples!r}")
+    return RunSetup(setpoints, stepper, round(duration_s / ts) + 1, x)
+
+
 def simulate(
     plant: FlexibleLinkPlant,
     controller: TwoStageController,
@@ -79,23 +115,12 @@ def simulate(
     ``command_delay_samples`` delays every command by that many samples (computation
     delay of a real target); the rig sees zero voltages and the brake until then.
     """
-    if not (math.isfinite(duration_s) and duration_s > 0):
-        raise ValueError(f"duration_s must be a positive number of seconds, got {duration_s!r}")
-    setpoints = normalise_setpoints(reference)
+    run = prepare_run(plant, controller, reference, duration_s, x0, stepper, command_delay_samples)
+    setpoints, stepper, n_samples, x = run.setpoints, run.stepper, run.n_samples, run.x
     ts = controller.sample_time_s
-    if stepper is None:
-        stepper = HybridStepper(plant, ts)
-    elif stepper.sample_time_s != ts or stepper.plant is not plant:
-        raise ValueError("stepper was built for another plant or sample time")
-    n_samples = round(duration_s / ts) + 1
-    x = np.zeros(plant.n_states) if x0 is None else np.array(x0, dtype=float)
-    if x.shape != (plant.n_states,):
-        raise ValueError(f"x0 must have {plant.n_states} entries, got {x.shape}")
     c_out, d_out = plant.output_matrices()
     if sensors is None:
         sensors = IdealSensors(plant.vibrometer_window_rad)
-    if int(command_delay_samples) != command_delay_samples or command_delay_samples < 0:
-        raise ValueError(f"command_delay_samples must be an integer >= 0, got {command_delay_samples!r}")
     pending: deque[tuple[float, float, bool]] = deque([(0.0, 0.0, True)] * int(command_delay_samples))
 
     rec = {name: np.zeros(n_samples) for name in ("theta_m", "theta_t", "gamma_coup", "v_tip", "V_m", "V_p", "ref")}
