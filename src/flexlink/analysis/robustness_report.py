@@ -6,6 +6,8 @@ import math
 
 import matplotlib
 
+from flexlink.control.paper import paper_controller_parameters
+
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
@@ -228,14 +230,16 @@ def markdown_report(study: RobustnessStudy, runtime_s: float | None = None) -> s
     ]
     if runtime_s is not None:
         lines += [f"Run time: {runtime_s:.1f} s.", ""]
+    switching = paper_controller_parameters().switching
     lines += ["## Claims", "", "| claim | verdict | evidence |", "| --- | --- | --- |"]
     lines += [f"| {c} | **{v}** | {e} |" for c, v, e in verdicts(study)]
     lines += [
         "",
         "Reading the settling figures: where stage 2 is unstable the PEA pumps the fifth mode until the stage-2 "
-        "timeout (10 s) ends it; the tip then settles only after that mode's natural decay, hence settling "
-        "times near 15 s. Where the tip never settles to 1 mrad with a heavy payload, the guarded switch "
-        "(eq. 20 plus a 2 mrad motor-error guard) has braked the slowly creeping motor 1.5-2 mrad short.",
+        f"timeout ({switching.stage2_timeout_s:g} s) ends it; the tip then settles only after that mode's natural "
+        "decay, hence the long settling times. The guarded switch (eq. 20 plus a "
+        f"{1e3 * switching.position_tol_rad:g} mrad motor-error guard) brakes the motor once it is within that "
+        "guard: the final-error column shows what is left.",
         "",
         "![poles and damping vs payload](robustness_poles.png)",
         "",
