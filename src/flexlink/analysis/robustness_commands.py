@@ -16,7 +16,7 @@ from tqdm import tqdm
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--out", default="robustness", help="output directory (default: ./robustness)")
+    parser.add_argument("--out", default="robustness-out", help="output directory (default: ./robustness-out)")
     parser.add_argument("--quick", action="store_true", help="small grid (4 payloads x 2 mode counts, 15 s moves)")
     parser.add_argument("--workers", type=int, default=2, help="worker processes (default 2)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
