@@ -27,6 +27,7 @@ import control as ct
 import numpy as np
 from scipy.optimize import minimize_scalar
 
+from flexlink.analysis.loops import filter_bank as filter_bank_ss
 from flexlink.analysis.loops import stable_gain_range
 from flexlink.control.parameters import PiezoParameters
 from flexlink.design.spec import DesignError
@@ -65,24 +66,9 @@ def filter_bank(ident: IdentifiedLink, sample_time_s: float) -> PiezoParameters:
 
 
 def _filter_ss(piezo: PiezoParameters) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """``sum_i F_i`` in block-diagonal controllable form (input ``v_tip``)."""
-    n = len(piezo.filters)
-    a = np.zeros((2 * n, 2 * n))
-    b = np.zeros((2 * n, 1))
-    c = np.zeros((1, 2 * n))
-    d = 0.0
-    for i, (num, den) in enumerate(piezo.filters):
-        lead = den[0]
-        d1, d0 = den[1] / lead, den[2] / lead
-        n2, n1, n0 = (np.concatenate([np.zeros(3 - len(num)), num]) / lead).tolist()
-        a[2 * i, 2 * i + 1] = 1.0
-        a[2 * i + 1, 2 * i] = -d0
-        a[2 * i + 1, 2 * i + 1] = -d1
-        b[2 * i + 1, 0] = 1.0
-        c[0, 2 * i] = n0 - n2 * d0
-        c[0, 2 * i + 1] = n1 - n2 * d1
-        d += n2
-    return a, b, c, np.array([[d]])
+    """``sum_i F_i`` as state-space matrices (input ``v_tip``): ``analysis.loops.filter_bank`` at unit gain."""
+    bank = filter_bank_ss(piezo, 1.0)
+    return tuple(np.asarray(m, dtype=float) for m in (bank.A, bank.B, bank.C, bank.D))
 
 
 def stage2_matrix(ident: IdentifiedLink, piezo: PiezoParameters, kp: float) -> np.ndarray:
