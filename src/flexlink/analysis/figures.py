@@ -76,32 +76,34 @@ def _mark_switch(ax: plt.Axes, result: SimulationResult) -> None:
         ax.axvline(t_sw, color="C3", ls="--", lw=1.0, label="switch to stage 2" if k == 0 else None)
 
 
-def motor_angle_figure(result: SimulationResult) -> Figure:
-    """Fig. 8: motor (and tip) angle for the step."""
+def _time_figure(result: SimulationResult, curves: list[tuple[str, dict]], ylabel: str, title: str) -> Figure:
+    """Signals of ``result`` against time, with the switch marked."""
     fig, ax = plt.subplots(figsize=(7.5, 4.5), layout="constrained")
-    ax.plot(result.t, result.reference, "k:", lw=1.0, label="set-point theta_t*")
-    ax.plot(result.t, result.theta_m, label="motor angle theta_m")
-    ax.plot(result.t, result.theta_t, lw=0.8, alpha=0.8, label="tip angle theta_t")
+    for name, style in curves:
+        ax.plot(result.t, getattr(result, name), **style)
     _mark_switch(ax, result)
     ax.set_xlabel("time [s]")
-    ax.set_ylabel("angle [rad]")
-    ax.set_title("Motor angle, 0.5 rad step (Fig. 8)")
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
     ax.grid(True, alpha=0.3)
     ax.legend()
     return fig
+
+
+def motor_angle_figure(result: SimulationResult) -> Figure:
+    """Fig. 8: motor (and tip) angle for the step."""
+    curves = [
+        ("reference", {"color": "k", "ls": ":", "lw": 1.0, "label": "set-point theta_t*"}),
+        ("theta_m", {"label": "motor angle theta_m"}),
+        ("theta_t", {"lw": 0.8, "alpha": 0.8, "label": "tip angle theta_t"}),
+    ]
+    return _time_figure(result, curves, "angle [rad]", "Motor angle, 0.5 rad step (Fig. 8)")
 
 
 def coupling_torque_figure(result: SimulationResult) -> Figure:
     """Fig. 9: coupling torque (strain-gauge reading)."""
-    fig, ax = plt.subplots(figsize=(7.5, 4.5), layout="constrained")
-    ax.plot(result.t, result.gamma_coup, lw=0.8, label="coupling torque Gamma_coup")
-    _mark_switch(ax, result)
-    ax.set_xlabel("time [s]")
-    ax.set_ylabel("torque [N m]")
-    ax.set_title("Coupling torque, 0.5 rad step (Fig. 9)")
-    ax.grid(True, alpha=0.3)
-    ax.legend()
-    return fig
+    curves = [("gamma_coup", {"lw": 0.8, "label": "coupling torque Gamma_coup"})]
+    return _time_figure(result, curves, "torque [N m]", "Coupling torque, 0.5 rad step (Fig. 9)")
 
 
 def tip_speed_figure(with_stage2: SimulationResult, without_stage2: SimulationResult) -> Figure:
