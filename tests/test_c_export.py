@@ -422,10 +422,10 @@ def test_no_allocation_and_no_libm_beyond_fabs(lib_matrix):
 
 
 def test_coefficients_are_exact_doubles(lib_matrix):
-    source = (lib_matrix.dir / "flexlink_controller.c").read_text()
+    source = (lib_matrix.dir / "flexlink_parameters.h").read_text()
     ctrl = TwoStageController(fm.matrix_controller_parameters())
-    c1 = re.search(r"C1\[5\] = \{([^}]*)\}", source).group(1)
-    assert [float(x) for x in c1.split(",")] == [
+    c1 = re.search(r"#define FLEXLINK_C1 \{([^}]*)\}", source).group(1)
+    assert [float(x.strip(" ()")) for x in c1.split(",")] == [
         ctrl.stage1.c1.b0,
         ctrl.stage1.c1.b1,
         ctrl.stage1.c1.b2,
@@ -443,6 +443,7 @@ def test_cli_export(tmp_path, capsys):
     assert {p.name for p in (tmp_path / "c").iterdir()} == {
         "flexlink_controller.h",
         "flexlink_controller.c",
+        "flexlink_parameters.h",
         "README.md",
     }
     assert "flexlink_controller.c" in capsys.readouterr().out
@@ -463,4 +464,4 @@ def test_cli_export_from_a_controller_file(tmp_path):
     assert (
         commands.run(parser.parse_args(["--controller", str(tmp_path / "c.toml"), "--out", str(tmp_path / "o")])) == 0
     )
-    assert "#define GUARDED 0" in (tmp_path / "o" / "flexlink_controller.c").read_text()
+    assert "#define FLEXLINK_GUARDED 0" in (tmp_path / "o" / "flexlink_parameters.h").read_text()

@@ -4,7 +4,9 @@ README = r"""# flexlink controller in C
 
 Exported by flexlink $version. $summary
 
-`flexlink_controller.h` / `flexlink_controller.c` are the two-stage controller of the
+`flexlink_controller.h` / `flexlink_controller.c` (fixed C sources) with the generated
+`flexlink_parameters.h` (this design's sizes, coefficients and limits) are the
+two-stage controller of the
 single-link flexible manipulator (decoupling, stage 1, stage 2, the switching
 supervisor) and the safety supervisor around it, generated from the Python objects
 `TwoStageController` and `SafetySupervisor`. The flexlink test suite compiles this
@@ -22,7 +24,7 @@ Do not use `-ffast-math` (it removes the NaN checks) and keep `-ffp-contract=off
 longer match the Python reference bit for bit). The target needs an IEEE-754 `double`
 (on a Cortex-M4F, doubles are emulated in software: measure the step time). The state
 is `sizeof(flexlink_state)` bytes (`flexlink_state_size()`), mostly the lost-packet
-and overrun windows; put it in static memory.
+and overrun windows; put it in static memory. Keep the three C files in one directory.
 
 ## Use, once per sample (every $sample_time_s s)
 
@@ -75,5 +77,8 @@ stage 2 in that sample.
 Coefficients are the discrete blocks of the Python controller ($method), written as
 the shortest decimal that reads back as the same double. Durations are whole samples.
 To change the controller, design it in flexlink, save it as a controller file and
-export again: `flexlink export-c --controller controller.toml --out DIR`.
+export again: `flexlink export-c --controller controller.toml --out DIR`. A few scalars
+can be retuned at run time without a new export (`flexlink_set_tuning`: K_p, mu, the
+position tolerance, the done tip speed, V_m_max, V_p_max); `flexlink_init` starts with
+the exported values.
 """

@@ -1,142 +1,27 @@
-"""C templates of the export (``string.Template``: ``$name`` is filled in, C braces stay).
-
-The source mirrors ``flexlink.control`` operation by operation, in the same order and
-with the same floating-point expressions, so that a C compiler that neither contracts
-``a * b + c`` into a fused multiply-add nor reorders arithmetic (``-ffp-contract=off``,
-no ``-ffast-math``) computes bit-identical numbers. Python reference for each function:
-
-    sos_step                 blocks.SecondOrderSection.step
-    controller_step          controller.TwoStageController.step (+ stages, supervisor)
-    controller_set_reference controller.TwoStageController.set_reference
-    flexlink_step            safety.SafetySupervisor.step
-"""
-
-HEADER = r"""/* flexlink_controller.h: the two-stage controller of a single-link flexible manipulator
- * with its safety supervisor, exported by flexlink $version. Generated file: do not edit,
- * export again (flexlink export-c). See README.md beside this file.
- * $summary
- */
-#ifndef FLEXLINK_CONTROLLER_H
-#define FLEXLINK_CONTROLLER_H
-
-#ifdef __cplusplus
-extern "C" {
-#endif
-
-#define FLEXLINK_SAMPLE_TIME_S $sample_time_s
-#define FLEXLINK_N_FILTERS $n_filters
-#define FLEXLINK_SWITCH_N $switch_n
-#define FLEXLINK_LOST_WINDOW $lost_window
-#define FLEXLINK_OVERRUN_WINDOW $overrun_window
-#define FLEXLINK_STALL_SAMPLES $stall_samples
-
-/* stages (flexlink.control.supervisor.Stage) */
-enum { FLEXLINK_IDLE = 0, FLEXLINK_STAGE1 = 1, FLEXLINK_BRAKE = 2, FLEXLINK_STAGE2 = 3, FLEXLINK_DONE = 4,
-       FLEXLINK_FAULT = 5 };
-
-/* reactions, ordered (flexlink.control.safety_policy.Reaction) */
-enum { FLEXLINK_NONE = 0, FLEXLINK_TOLERATE = 1, FLEXLINK_HOLD = 2, FLEXLINK_SAFE_STOP = 3,
-       FLEXLINK_LATCHED = 4 };
-
-/* fault codes (flexlink.control.safety_policy.FaultCode); bit (1 << code) in flexlink_output.active */
-enum {
-$code_enum
-};
-
-typedef struct { double s1, s2; } flexlink_sos;
-
-/* what TwoStageController remembers (ControllerState) */
-typedef struct {
-    flexlink_sos outer, c1, c2;
-    flexlink_sos piezo[FLEXLINK_N_FILTERS];
-    int stage;
-    long samples_in_stage;
-    double abs_V_m[FLEXLINK_SWITCH_N]; /* |V_m| of the last stage-1 samples, oldest at abs_head */
-    int abs_count, abs_head;
-    long hold_count, quiet_count;
-    double reference_rad;
-    int new_reference;
-} flexlink_controller_state;
-
-typedef struct { double theta_m, gamma_coup, v_tip; int v_tip_valid; } flexlink_measurement;
-
-typedef struct { double V_m, V_p; int brake; int stage; } flexlink_command;
-
-/* one sample of the rig: values [rad, N m, m/s], timestamps [s, the loop's clock], flags (0/1) */
-typedef struct {
-    double theta_m, theta_m_t_s;
-    double gamma_coup, gamma_coup_t_s;
-    double v_tip, v_tip_t_s;
-    int v_tip_valid, theta_m_valid, gamma_coup_valid;
-    int estop, drive_tripped, packet_lost, overrun, reset;
-} flexlink_reading;
-
-typedef struct {
-    flexlink_command command; /* finite, within the limits: send it to the actuators */
-    int fault;                /* reported fault code (the latched one in FLEXLINK_FAULT) */
-    int reaction;             /* FLEXLINK_NONE .. FLEXLINK_LATCHED */
-    unsigned long active;     /* bit (1 << code) of every condition detected this sample */
-    int policy_stage;         /* stage the sample was judged in */
-    int stepped;              /* the controller was stepped this sample */
-} flexlink_output;
-
-/* the controller plus the safety supervisor's memory (SafetyState) */
-typedef struct {
-    flexlink_controller_state ctrl;
-    int latched, latched_code, reset_prev;
-    long hold_count;
-    flexlink_command last_command;
-    unsigned char lost_ring[FLEXLINK_LOST_WINDOW];
-    int lost_index, lost_count;
-    unsigned char overrun_ring[FLEXLINK_OVERRUN_WINDOW];
-    int overrun_index, overrun_count;
-    long sat_m_count, sat_p_count, stall_count;
-    double stall_ring[FLEXLINK_STALL_SAMPLES];
-    int stall_index;
-    int envelope_active;
-    double envelope_lo_rad, envelope_hi_rad;
-    double theta_m_last, gamma_coup_last;
-} flexlink_state;
-
-/* safety supervisor around the controller: the normal entry points */
-void flexlink_init(flexlink_state *s);
-int flexlink_set_reference(flexlink_state *s, double theta_t_ref_rad); /* -1: not finite, ignored */
-void flexlink_trip(flexlink_state *s, int code);                       /* latch a fault from outside */
-void flexlink_step(flexlink_state *s, const flexlink_reading *r, double now_s, flexlink_output *out);
-
-/* the bare controller (no checks, no limits beyond its own clips): for tests and own supervisors */
-void flexlink_controller_init(flexlink_controller_state *c);
-int flexlink_controller_set_reference(flexlink_controller_state *c, double theta_t_ref_rad);
-void flexlink_controller_step(flexlink_controller_state *c, const flexlink_measurement *m, int allow_switch,
-                              flexlink_command *out);
-
-unsigned long flexlink_state_size(void);
-unsigned long flexlink_controller_state_size(void);
-
-#ifdef __cplusplus
-}
-#endif
-
-#endif /* FLEXLINK_CONTROLLER_H */
-"""
-
-SOURCE = r"""/* flexlink_controller.c: exported by flexlink $version. Generated file: do not edit.
- * $summary
- * No allocation, no libm beyond fabs. Compile as C99 without -ffast-math and with
- * -ffp-contract=off to reproduce the Python controller bit for bit.
+/* flexlink_controller.c: the two-stage controller and its safety supervisor (flexlink export-c).
+ *
+ * Mirrors flexlink.control operation by operation, in the same order and with the same
+ * floating-point expressions, so that a compiler that neither contracts a * b + c into
+ * a fused multiply-add nor reorders arithmetic (-ffp-contract=off, no -ffast-math)
+ * computes the Python controller's numbers bit for bit. Python reference per function:
+ *
+ *   sos_step                          blocks.SecondOrderSection.step
+ *   flexlink_controller_step          controller.TwoStageController.step (+ stages, supervisor)
+ *   flexlink_controller_set_reference controller.TwoStageController.set_reference
+ *   flexlink_step                     safety.SafetySupervisor.step
+ *
+ * No allocation, no libm beyond fabs. The design's numbers come from the generated
+ * flexlink_parameters.h.
  */
 #include <math.h>
 #include "flexlink_controller.h"
 
-/* ---- controller parameters (discrete, $method, Ts = $sample_time_s s) ---- */
-$coefficients
-
-/* ---- safety limits (SafetyLimits) ---- */
-$limits
-
-static const unsigned char POLICY[$n_codes][5] = {
-$policy
-};
+/* ---- controller parameters (discrete, eqs. 12, 20, 22-27) ---- */
+static const double OUTER[5] = FLEXLINK_OUTER;     /* C(z), eq. (25): b0 b1 b2 a1 a2 */
+static const double C1[5] = FLEXLINK_C1;           /* C1(z), eq. (22) */
+static const double C2[5] = FLEXLINK_C2;           /* C2(z), eq. (23) */
+static const double PIEZO[FLEXLINK_N_FILTERS][5] = FLEXLINK_PIEZO; /* F_i(z), eq. (27) */
+static const unsigned char POLICY[FLEXLINK_N_CODES][5] = FLEXLINK_POLICY; /* reaction by code and stage */
 
 #define DBL_LARGEST 1.7976931348623157e308
 
@@ -163,7 +48,8 @@ static void enter(flexlink_controller_state *c, int stage) {
     c->quiet_count = 0;
 }
 
-void flexlink_controller_init(flexlink_controller_state *c) {
+/* the dynamic state, not the tuning */
+static void controller_reset(flexlink_controller_state *c) {
     int i;
     c->outer.s1 = c->outer.s2 = c->c1.s1 = c->c1.s2 = c->c2.s1 = c->c2.s2 = 0.0;
     for (i = 0; i < FLEXLINK_N_FILTERS; i++) c->piezo[i].s1 = c->piezo[i].s2 = 0.0;
@@ -171,6 +57,31 @@ void flexlink_controller_init(flexlink_controller_state *c) {
     enter(c, FLEXLINK_IDLE);
     c->reference_rad = 0.0;
     c->new_reference = 0;
+}
+
+void flexlink_default_tuning(flexlink_tuning *t) {
+    t->kp = FLEXLINK_KP;
+    t->mu_V = FLEXLINK_MU_V;
+    t->position_tol_rad = FLEXLINK_POSITION_TOL_RAD;
+    t->done_v_tip_m_s = FLEXLINK_DONE_V_TIP_M_S;
+    t->V_m_max = FLEXLINK_V_M_MAX;
+    t->V_p_max = FLEXLINK_V_P_MAX;
+}
+
+int flexlink_set_tuning(flexlink_controller_state *c, const flexlink_tuning *t) {
+    if (!(is_finite(t->kp) && is_finite(t->mu_V) && is_finite(t->position_tol_rad) && is_finite(t->done_v_tip_m_s) &&
+          is_finite(t->V_m_max) && is_finite(t->V_p_max)))
+        return -1;
+    if (t->mu_V < 0.0 || t->position_tol_rad < 0.0 || t->done_v_tip_m_s < 0.0 || !(t->V_m_max > 0.0) ||
+        !(t->V_p_max > 0.0))
+        return -1;
+    c->tuning = *t;
+    return 0;
+}
+
+void flexlink_controller_init(flexlink_controller_state *c) {
+    flexlink_default_tuning(&c->tuning);
+    controller_reset(c);
 }
 
 int flexlink_controller_set_reference(flexlink_controller_state *c, double theta_t_ref_rad) {
@@ -199,26 +110,26 @@ static int motor_settled(flexlink_controller_state *c, double V_m) {
     }
     if (c->abs_count < FLEXLINK_SWITCH_N) return 0;
     for (i = 0; i < FLEXLINK_SWITCH_N; i++) total += c->abs_V_m[(c->abs_head + i) % FLEXLINK_SWITCH_N];
-    return total <= MU_TIMES_N;
+    return total <= c->tuning.mu_V * FLEXLINK_SWITCH_N;
 }
 
 /* paper rule: eq. (20) alone; guarded rule (or a refused switch): also near the set-point with a
-   valid vibrometer for HOLD_SAMPLES in a row */
+   valid vibrometer for FLEXLINK_HOLD_SAMPLES in a row */
 static int should_switch(flexlink_controller_state *c, double V_m, double error_rad, int v_tip_valid,
                          int allow_switch) {
     int settled = motor_settled(c, V_m);
-    if (!GUARDED && allow_switch) return settled;
-    if (settled && fabs(error_rad) <= POSITION_TOL_RAD && v_tip_valid)
+    if (!FLEXLINK_GUARDED && allow_switch) return settled;
+    if (settled && fabs(error_rad) <= c->tuning.position_tol_rad && v_tip_valid)
         c->hold_count += 1;
     else
         c->hold_count = 0;
-    return c->hold_count >= HOLD_SAMPLES;
+    return c->hold_count >= FLEXLINK_HOLD_SAMPLES;
 }
 
 static int vibration_gone(flexlink_controller_state *c, double v_tip, int v_tip_valid) {
     /* only a valid reading counts as quiet (Supervisor.vibration_gone) */
-    c->quiet_count = (v_tip_valid && fabs(v_tip) <= DONE_V_TIP_M_S) ? c->quiet_count + 1 : 0;
-    return c->quiet_count >= DONE_HOLD_SAMPLES || c->samples_in_stage >= STAGE2_TIMEOUT_SAMPLES;
+    c->quiet_count = (v_tip_valid && fabs(v_tip) <= c->tuning.done_v_tip_m_s) ? c->quiet_count + 1 : 0;
+    return c->quiet_count >= FLEXLINK_DONE_HOLD_SAMPLES || c->samples_in_stage >= FLEXLINK_STAGE2_TIMEOUT_SAMPLES;
 }
 
 void flexlink_controller_step(flexlink_controller_state *c, const flexlink_measurement *m, int allow_switch,
@@ -230,8 +141,8 @@ void flexlink_controller_step(flexlink_controller_state *c, const flexlink_measu
         /* a new move restarts the integrator of C(s) (see TwoStageController.step) */
         if (c->stage != FLEXLINK_STAGE1) c->outer.s1 = c->outer.s2 = 0.0;
         enter(c, FLEXLINK_STAGE1);
-    } else if (c->stage == FLEXLINK_BRAKE && c->samples_in_stage >= BRAKE_SAMPLES) {
-        enter(c, STAGE2_ENABLED ? FLEXLINK_STAGE2 : FLEXLINK_DONE);
+    } else if (c->stage == FLEXLINK_BRAKE && c->samples_in_stage >= FLEXLINK_BRAKE_SAMPLES) {
+        enter(c, FLEXLINK_STAGE2_ENABLED ? FLEXLINK_STAGE2 : FLEXLINK_DONE);
         for (i = 0; i < FLEXLINK_N_FILTERS; i++) c->piezo[i].s1 = c->piezo[i].s2 = 0.0;
     }
     if (c->stage == FLEXLINK_STAGE1) {
@@ -241,8 +152,8 @@ void flexlink_controller_step(flexlink_controller_state *c, const flexlink_measu
         double u1 = sos_step(&c->c1, C1, theta_m_ref - m->theta_m);
         double u2 = sos_step(&c->c2, C2, m->theta_m);
         brake = 0;
-        V_m = u1 - u2 + m->gamma_coup * DECOUPLING_V_PER_N_M;
-        V_m = clip(V_m, V_M_MAX);
+        V_m = u1 - u2 + m->gamma_coup * FLEXLINK_DECOUPLING_V_PER_N_M;
+        V_m = clip(V_m, c->tuning.V_m_max);
         if (should_switch(c, V_m, c->reference_rad - m->theta_m, m->v_tip_valid, allow_switch)) {
             enter(c, FLEXLINK_BRAKE);
             V_m = 0.0;
@@ -252,7 +163,7 @@ void flexlink_controller_step(flexlink_controller_state *c, const flexlink_measu
         if (m->v_tip_valid) { /* eq. (27) */
             double total = 0.0;
             for (i = 0; i < FLEXLINK_N_FILTERS; i++) total += sos_step(&c->piezo[i], PIEZO[i], m->v_tip);
-            V_p = -KP * total;
+            V_p = -c->tuning.kp * total;
         }
         if (vibration_gone(c, m->v_tip, m->v_tip_valid)) {
             enter(c, FLEXLINK_DONE);
@@ -261,7 +172,7 @@ void flexlink_controller_step(flexlink_controller_state *c, const flexlink_measu
     }
     if (c->samples_in_stage < 2000000000L) c->samples_in_stage += 1;
     out->V_m = V_m;
-    out->V_p = clip(V_p, V_P_MAX);
+    out->V_p = clip(V_p, c->tuning.V_p_max);
     out->brake = brake;
     out->stage = c->stage;
 }
@@ -299,7 +210,7 @@ int flexlink_set_reference(flexlink_state *s, double theta_t_ref_rad) {
 }
 
 static void abort_move(flexlink_state *s) {
-    flexlink_controller_init(&s->ctrl);
+    controller_reset(&s->ctrl);
     s->hold_count = s->sat_m_count = s->sat_p_count = s->stall_count = 0;
     s->envelope_active = 0;
 }
@@ -319,7 +230,7 @@ static int sensor_code(double value, double t_s, int valid, double now_s, double
     double age_s;
     if (!valid || !is_finite(value) || fabs(value) > range) return 1;
     age_s = now_s - t_s;
-    if (!(age_s <= max_age_s && age_s >= -CLOCK_TOLERANCE_S)) return 2;
+    if (!(age_s <= max_age_s && age_s >= -FLEXLINK_CLOCK_TOLERANCE_S)) return 2;
     return 0;
 }
 
@@ -334,9 +245,9 @@ static void push(unsigned char *ring, int size, int *index, int *count, int even
 static int output_checks(flexlink_state *s, const flexlink_command *raw, int stage_in, double theta_m) {
     int stalled = 0, i;
     if (!(is_finite(raw->V_m) && is_finite(raw->V_p))) return FLEXLINK_CODE_COMMAND_NON_FINITE;
-    s->sat_m_count = fabs(raw->V_m) >= V_M_MAX ? s->sat_m_count + 1 : 0;
-    s->sat_p_count = fabs(raw->V_p) >= V_P_MAX ? s->sat_p_count + 1 : 0;
-    if (stage_in == FLEXLINK_STAGE1 && raw->stage == FLEXLINK_STAGE1 && fabs(raw->V_m) >= STALL_V) {
+    s->sat_m_count = fabs(raw->V_m) >= s->ctrl.tuning.V_m_max ? s->sat_m_count + 1 : 0;
+    s->sat_p_count = fabs(raw->V_p) >= s->ctrl.tuning.V_p_max ? s->sat_p_count + 1 : 0;
+    if (stage_in == FLEXLINK_STAGE1 && raw->stage == FLEXLINK_STAGE1 && fabs(raw->V_m) >= FLEXLINK_STALL_V) {
         s->stall_ring[s->stall_index] = theta_m;
         s->stall_index = s->stall_index + 1 == FLEXLINK_STALL_SAMPLES ? 0 : s->stall_index + 1;
         s->stall_count = s->stall_count + 1 < FLEXLINK_STALL_SAMPLES ? s->stall_count + 1 : FLEXLINK_STALL_SAMPLES;
@@ -346,13 +257,13 @@ static int output_checks(flexlink_state *s, const flexlink_command *raw, int sta
                 if (s->stall_ring[i] > hi) hi = s->stall_ring[i];
                 if (s->stall_ring[i] < lo) lo = s->stall_ring[i];
             }
-            stalled = hi - lo <= STALL_TOL_RAD;
+            stalled = hi - lo <= FLEXLINK_STALL_TOL_RAD;
         }
     } else {
         s->stall_count = 0;
     }
-    if (s->sat_m_count >= SATURATION_SAMPLES) return FLEXLINK_CODE_V_M_SATURATED;
-    if (s->sat_p_count >= SATURATION_SAMPLES) return FLEXLINK_CODE_V_P_SATURATED;
+    if (s->sat_m_count >= FLEXLINK_SATURATION_SAMPLES) return FLEXLINK_CODE_V_M_SATURATED;
+    if (s->sat_p_count >= FLEXLINK_SATURATION_SAMPLES) return FLEXLINK_CODE_V_P_SATURATED;
     if (stalled) return FLEXLINK_CODE_MOTOR_STALL;
     return FLEXLINK_CODE_NONE;
 }
@@ -367,10 +278,10 @@ void flexlink_step(flexlink_state *s, const flexlink_reading *r, double now_s, f
     int th, ga, vt, code = FLEXLINK_CODE_NONE, reaction = FLEXLINK_NONE, i, stepped = 0;
 
     s->reset_prev = r->reset ? 1 : 0;
-    th = sensor_code(r->theta_m, r->theta_m_t_s, r->theta_m_valid, now_s, THETA_M_RANGE_RAD, THETA_M_MAX_AGE_S);
-    ga = sensor_code(r->gamma_coup, r->gamma_coup_t_s, r->gamma_coup_valid, now_s, GAMMA_COUP_RANGE_N_M,
-                     GAMMA_COUP_MAX_AGE_S);
-    vt = sensor_code(r->v_tip, r->v_tip_t_s, 1, now_s, V_TIP_RANGE_M_S, V_TIP_MAX_AGE_S);
+    th = sensor_code(r->theta_m, r->theta_m_t_s, r->theta_m_valid, now_s, FLEXLINK_THETA_M_RANGE_RAD, FLEXLINK_THETA_M_MAX_AGE_S);
+    ga = sensor_code(r->gamma_coup, r->gamma_coup_t_s, r->gamma_coup_valid, now_s, FLEXLINK_GAMMA_COUP_RANGE_N_M,
+                     FLEXLINK_GAMMA_COUP_MAX_AGE_S);
+    vt = sensor_code(r->v_tip, r->v_tip_t_s, 1, now_s, FLEXLINK_V_TIP_RANGE_M_S, FLEXLINK_V_TIP_MAX_AGE_S);
     push(s->lost_ring, FLEXLINK_LOST_WINDOW, &s->lost_index, &s->lost_count, r->packet_lost);
     push(s->overrun_ring, FLEXLINK_OVERRUN_WINDOW, &s->overrun_index, &s->overrun_count, r->overrun);
     if (th == 0) s->theta_m_last = r->theta_m;
@@ -378,11 +289,11 @@ void flexlink_step(flexlink_state *s, const flexlink_reading *r, double now_s, f
 
     if (r->estop) active |= 1UL << FLEXLINK_CODE_ESTOP;
     if (r->drive_tripped) active |= 1UL << FLEXLINK_CODE_DRIVE_TRIPPED;
-    if (s->lost_count > MAX_LOST) active |= 1UL << FLEXLINK_CODE_PACKETS_LOST;
-    if (s->overrun_count > MAX_OVERRUNS) active |= 1UL << FLEXLINK_CODE_OVERRUNS;
+    if (s->lost_count > FLEXLINK_MAX_LOST) active |= 1UL << FLEXLINK_CODE_PACKETS_LOST;
+    if (s->overrun_count > FLEXLINK_MAX_OVERRUNS) active |= 1UL << FLEXLINK_CODE_OVERRUNS;
     if (s->envelope_active && th == 0) {
-        if (r->theta_m < s->envelope_lo_rad - ENVELOPE_MARGIN_RAD ||
-            r->theta_m > s->envelope_hi_rad + ENVELOPE_MARGIN_RAD)
+        if (r->theta_m < s->envelope_lo_rad - FLEXLINK_ENVELOPE_MARGIN_RAD ||
+            r->theta_m > s->envelope_hi_rad + FLEXLINK_ENVELOPE_MARGIN_RAD)
             active |= 1UL << FLEXLINK_CODE_OUT_OF_ENVELOPE;
     }
     if (th) active |= 1UL << (th == 1 ? FLEXLINK_CODE_THETA_M_INVALID : FLEXLINK_CODE_THETA_M_STALE);
@@ -393,7 +304,7 @@ void flexlink_step(flexlink_state *s, const flexlink_reading *r, double now_s, f
         active |= 1UL << (vt == 1 ? FLEXLINK_CODE_V_TIP_INVALID : FLEXLINK_CODE_V_TIP_STALE);
     if (r->packet_lost) active |= 1UL << FLEXLINK_CODE_PACKET_LOST;
     if (r->overrun) active |= 1UL << FLEXLINK_CODE_OVERRUN;
-    for (i = 1; i < $n_codes; i++) { /* worst reaction, lowest code on ties */
+    for (i = 1; i < FLEXLINK_N_CODES; i++) { /* worst reaction, lowest code on ties */
         if ((active >> i) & 1UL) {
             int rr = POLICY[i][stage_in];
             if (rr > reaction) {
@@ -417,7 +328,7 @@ void flexlink_step(flexlink_state *s, const flexlink_reading *r, double now_s, f
     } else if (reaction == FLEXLINK_LATCHED) {
         latch(s, code);
         safe_command(&cmd, FLEXLINK_FAULT);
-    } else if (reaction == FLEXLINK_HOLD && s->hold_count >= HOLD_MAX_SAMPLES) {
+    } else if (reaction == FLEXLINK_HOLD && s->hold_count >= FLEXLINK_HOLD_MAX_SAMPLES) {
         reaction = FLEXLINK_SAFE_STOP;
         abort_move(s);
         safe_command(&cmd, FLEXLINK_IDLE);
@@ -456,8 +367,8 @@ void flexlink_step(flexlink_state *s, const flexlink_reading *r, double now_s, f
         }
     }
     /* limit LAST: finite, clipped */
-    cmd.V_m = is_finite(cmd.V_m) ? clip(cmd.V_m, V_M_MAX) : 0.0;
-    cmd.V_p = is_finite(cmd.V_p) ? clip(cmd.V_p, V_P_MAX) : 0.0;
+    cmd.V_m = is_finite(cmd.V_m) ? clip(cmd.V_m, s->ctrl.tuning.V_m_max) : 0.0;
+    cmd.V_p = is_finite(cmd.V_p) ? clip(cmd.V_p, s->ctrl.tuning.V_p_max) : 0.0;
     cmd.brake = cmd.brake ? 1 : 0;
     s->last_command = cmd;
     out->command = cmd;
@@ -471,4 +382,3 @@ void flexlink_step(flexlink_state *s, const flexlink_reading *r, double now_s, f
 unsigned long flexlink_state_size(void) { return (unsigned long)sizeof(flexlink_state); }
 
 unsigned long flexlink_controller_state_size(void) { return (unsigned long)sizeof(flexlink_controller_state); }
-"""
