@@ -51,6 +51,12 @@ COMMANDS: dict[str, tuple[str, str, str, str]] = {
         "run the controller in real time against a rig",
     ),
     "export-c": ("flexlink.export.commands", "add_arguments", "run", "export the controller to C"),
+    "export-fmu": (
+        "flexlink.export.fmu_commands",
+        "add_arguments",
+        "run",
+        "export the controller and/or the rig as FMI 2.0 co-simulation FMUs",
+    ),
 }
 
 

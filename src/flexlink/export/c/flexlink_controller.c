@@ -72,7 +72,7 @@ int flexlink_set_tuning(flexlink_controller_state *c, const flexlink_tuning *t) 
     if (!(is_finite(t->kp) && is_finite(t->mu_V) && is_finite(t->position_tol_rad) && is_finite(t->done_v_tip_m_s) &&
           is_finite(t->V_m_max) && is_finite(t->V_p_max)))
         return -1;
-    if (t->mu_V < 0.0 || t->position_tol_rad < 0.0 || t->done_v_tip_m_s < 0.0 || !(t->V_m_max > 0.0) ||
+    if (t->kp < 0.0 || t->mu_V < 0.0 || t->position_tol_rad < 0.0 || t->done_v_tip_m_s < 0.0 || !(t->V_m_max > 0.0) ||
         !(t->V_p_max > 0.0))
         return -1;
     c->tuning = *t;

@@ -101,7 +101,8 @@ int flexlink_controller_set_reference(flexlink_controller_state *c, double theta
 void flexlink_controller_step(flexlink_controller_state *c, const flexlink_measurement *m, int allow_switch,
                               flexlink_command *out);
 
-/* the exported design's tuning; a retune is checked (-1: a value not finite or not positive, kept) */
+/* the exported design's tuning; a retune is checked (-1 and kept: a value not finite, K_p or a threshold
+   negative, a limit not positive) */
 void flexlink_default_tuning(flexlink_tuning *t);
 int flexlink_set_tuning(flexlink_controller_state *c, const flexlink_tuning *t);
 

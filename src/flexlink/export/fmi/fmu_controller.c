@@ -75,7 +75,7 @@ static int set_tuning(Model *m, unsigned vr, double v, const char **msg) {
     default: return FMU_UNKNOWN;
     }
     if (flexlink_set_tuning(&m->committed.ctrl, &t) != 0) {
-        *msg = "tuning refused: values must be finite, thresholds >= 0 and V_m_max, V_p_max > 0";
+        *msg = "tuning refused: values must be finite, K_p and thresholds >= 0, V_m_max, V_p_max > 0";
         return FMU_REFUSED;
     }
     m->fresh = 0;
