@@ -13,6 +13,7 @@ import shutil
 import subprocess
 import zipfile
 from dataclasses import replace
+from pathlib import Path
 from xml.etree import ElementTree
 
 import control as ct
@@ -374,3 +375,43 @@ def test_cli_writes_both_fmus_and_names_bad_options(tmp_path, capsys):
     (tmp_path / "file").write_text("")
     with pytest.raises(ValueError, match="--out"):
         cmd.run(_args(["--model", "paper", "--out", str(tmp_path / "file")]))
+
+
+def test_fmpy_simulate_fmu_runs_the_rig(fmus):
+    """FMPy's own master (``simulate_fmu``) with constant inputs, against flexlink's stepper."""
+    inputs = np.array(
+        [(0.0, 1.5, 20.0, False), (1.0, 1.5, 20.0, False)],
+        dtype=[("time", float), ("V_m", float), ("V_p", float), ("brake", bool)],
+    )
+    res = fmpy.simulate_fmu(
+        str(fmus["rig"]), stop_time=0.5, step_size=TS, output_interval=TS, input=inputs, output=["theta_m", "v_tip"]
+    )
+    plant = paper_platform()
+    stepper = HybridStepper(plant, TS)
+    x, regime, theta = np.zeros(plant.n_states), STUCK, []
+    for _ in range(len(res)):
+        theta.append(x[0])
+        x, regime = stepper.advance(x, regime, 1.5, 20.0, False)
+    assert res["time"][-1] == pytest.approx(0.5)
+    assert np.max(np.abs(res["theta_m"] - theta)) <= 1e-12 and theta[-1] > 0.1
+
+
+@pytest.mark.skipif(shutil.which("cmake") is None, reason="cmake not on PATH: FMPy cannot build a source FMU")
+def test_source_fmu_built_by_fmpy_is_bit_identical(tmp_path):
+    """An importer-side build: FMPy compiles the source-only FMU from its sources (cmake)."""
+    from fmpy.build import build_platform_binary
+
+    path = export_controller_fmu(PARAMS, tmp_path, build_binary=False)
+    unzipped = tmp_path / "unzipped"
+    with zipfile.ZipFile(path) as z:
+        assert not any(n.startswith("binaries/") for n in z.namelist())
+        z.extractall(unzipped)
+    build_platform_binary(unzipped.resolve())
+    built = Path(shutil.make_archive(str(tmp_path / "built"), "zip", unzipped)).rename(tmp_path / "built.fmu")
+    meas, events = golden(0.5, 6.0)
+    fmu = FMU(built, "built")
+    try:
+        got = run_controller_fmu(fmu, meas, events)
+    finally:
+        fmu.close()
+    assert_bit_identical(run_python(PARAMS, meas, events), got)

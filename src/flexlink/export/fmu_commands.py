@@ -10,7 +10,10 @@ sample time.
 from __future__ import annotations
 
 import argparse
+from collections.abc import Callable
 from pathlib import Path
+
+from tqdm import tqdm
 
 from flexlink.control.parameters import ControllerParameters
 from flexlink.model.plant import FlexibleLinkPlant
@@ -79,18 +82,30 @@ def run(args: argparse.Namespace) -> int:
     if args.sample_time_s is not None and not args.sample_time_s > 0:
         raise ValueError(f"--sample-time-s must be a positive number of seconds, got {args.sample_time_s}")
     params = _controller(args.controller) if args.controller is not None else None
+    if params is not None and args.sample_time_s is not None and args.sample_time_s != params.sample_time_s:
+        raise ValueError(
+            f"--sample-time-s {args.sample_time_s} differs from the controller's {params.sample_time_s} s; leave it out"
+        )
+    plant = _rig(args.model, args.truth) if args.model is not None else None
     build = not args.source_only
+    jobs: list[Callable[[], str]] = []
     if params is not None:
-        if args.sample_time_s is not None and args.sample_time_s != params.sample_time_s:
-            raise ValueError(
-                f"--sample-time-s {args.sample_time_s} differs from the controller's {params.sample_time_s} s; "
-                "leave it out"
-            )
-        path = export_controller_fmu(params, args.out, stage2_enabled=not args.no_stage2, build_binary=build)
-        print(f"flexlink export-fmu: wrote {path} (Ts = {params.sample_time_s:g} s, {params.switching.rule} rule)")
-    if args.model is not None:
+        p = params
+
+        def controller_job() -> str:
+            path = export_controller_fmu(p, args.out, stage2_enabled=not args.no_stage2, build_binary=build)
+            return f"wrote {path} (Ts = {p.sample_time_s:g} s, {p.switching.rule} rule)"
+
+        jobs.append(controller_job)
+    if plant is not None:
+        rig = plant
         ts = params.sample_time_s if params is not None else (args.sample_time_s or 1e-3)
-        plant = _rig(args.model, args.truth)
-        path = export_rig_fmu(plant, ts, args.out, build_binary=build)
-        print(f"flexlink export-fmu: wrote {path} ({plant.name}, {plant.link.n_modes} modes, step {ts:g} s)")
+
+        def rig_job() -> str:
+            path = export_rig_fmu(rig, ts, args.out, build_binary=build)
+            return f"wrote {path} ({rig.name}, {rig.link.n_modes} modes, step {ts:g} s)"
+
+        jobs.append(rig_job)
+    for job in tqdm(jobs, desc="export-fmu (compiling)", unit="FMU", leave=False):
+        tqdm.write(f"flexlink export-fmu: {job()}")
     return 0
