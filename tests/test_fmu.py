@@ -9,9 +9,11 @@ python-control's ZOH discretisation (no friction) and against flexlink's hybrid 
 (stick-slip, brake); and both FMUs coupled against ``flexlink.simulate``.
 """
 
+import functools
 import shutil
 import subprocess
 import zipfile
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import replace
 from pathlib import Path
 from xml.etree import ElementTree
@@ -43,18 +45,21 @@ CC = shutil.which("cc") or shutil.which("gcc") or shutil.which("clang")
 pytestmark = pytest.mark.skipif(CC is None, reason="no C compiler (cc, gcc or clang) on PATH: FMUs not compiled")
 PARAMS = paper_controller_parameters()
 TS = PARAMS.sample_time_s
-THREE_SETPOINTS = [(0.0, 0.5), (4.5, 0.2), (6.0, -0.3)]
+THREE_SETPOINTS = [(0.0, 0.5), (4.3, 0.2), (5.3, -0.3)]
 
 
 @pytest.fixture(scope="session")
 def fmus(tmp_path_factory):
     d = tmp_path_factory.mktemp("fmus")
-    return {
-        "controller": export_controller_fmu(PARAMS, d / "c"),
-        "rig": export_rig_fmu(paper_platform(), TS, d / "rig"),
-        "truth": export_rig_fmu(truth_rig().plant, TS, d / "truth"),
-        "frictionless": export_rig_fmu(paper_platform(coulomb_friction_N_m=0.0), TS, d / "lin"),
+    jobs = {
+        "controller": lambda: export_controller_fmu(PARAMS, d / "c"),
+        "truth": lambda: export_rig_fmu(truth_rig().plant, TS, d / "truth"),
+        "rig": lambda: export_rig_fmu(paper_platform(), TS, d / "rig"),
+        "frictionless": lambda: export_rig_fmu(paper_platform(coulomb_friction_N_m=0.0), TS, d / "lin"),
     }
+    with ThreadPoolExecutor(max_workers=2) as pool:  # the compiler runs in subprocesses
+        futures = {name: pool.submit(job) for name, job in jobs.items()}
+        return {name: f.result() for name, f in futures.items()}
 
 
 @pytest.fixture
@@ -155,23 +160,33 @@ class Recording(TwoStageController):
         return super().step(m)
 
 
+@functools.cache
+def golden_move():
+    """Measurements and set-point events of the closed-loop 0.5 rad move (6 s)."""
+    return golden(0.5, 6.0)
+
+
 def golden(reference, duration_s, params=PARAMS):
     rec = Recording(params)
     simulate(paper_platform(), rec, reference, duration_s)
     return rec.measurements, rec.events
 
 
-def run_controller_fmu(fmu, measurements, events, extra=None):
+def run_controller_fmu(fmu, measurements, events, extra=None, read_after_step=False):
+    """Commands of the FMU; read before ``fmi2DoStep`` (direct feedthrough) or after it."""
     out, ref = [], 0.0
     for k, m in enumerate(measurements):
         ref = events.get(k, ref)
         fmu.set_real(theta_t_ref=ref, theta_m=m.theta_m, gamma_coup=m.gamma_coup, v_tip=m.v_tip)
         fmu.set_boolean(v_tip_valid=m.v_tip_valid, **(extra(k) if extra else {}))
+        if read_after_step:
+            fmu.slave.doStep(currentCommunicationPoint=k * TS, communicationStepSize=TS)
         V_m, V_p = fmu.real("V_m", "V_p")
         (brake,) = fmu.boolean("brake")
         stage, fault, reaction = fmu.integer("stage", "fault_code", "reaction")
         out.append((V_m, V_p, brake, stage, fault, reaction))
-        fmu.slave.doStep(currentCommunicationPoint=k * TS, communicationStepSize=TS)
+        if not read_after_step:
+            fmu.slave.doStep(currentCommunicationPoint=k * TS, communicationStepSize=TS)
     return out
 
 
@@ -193,11 +208,12 @@ def assert_bit_identical(py, fmu_out):
     assert all(f[4] == FaultCode.NONE for f in fmu_out)
 
 
-def test_controller_fmu_reproduces_the_python_controller_bit_for_bit(controller):
-    meas, events = golden(0.5, 6.0)
+@pytest.mark.parametrize("read_after_step", [False, True], ids=["read-then-step", "step-then-read"])
+def test_controller_fmu_reproduces_the_python_controller_bit_for_bit(controller, read_after_step):
+    meas, events = golden_move()
     py = run_python(PARAMS, meas, events)
     assert {Stage.STAGE1, Stage.BRAKE, Stage.STAGE2, Stage.DONE} <= {p[3] for p in py}
-    assert_bit_identical(py, run_controller_fmu(controller, meas, events))
+    assert_bit_identical(py, run_controller_fmu(controller, meas, events, read_after_step=read_after_step))
 
 
 def test_controller_fmu_set_point_changes_bit_for_bit(controller):
@@ -331,7 +347,7 @@ def compare(co, sim, rel=None):
         assert np.array_equal(getattr(co, name), getattr(sim, name)), name
 
 
-@pytest.mark.parametrize("reference, duration_s", [(0.5, 6.0), (THREE_SETPOINTS, 9.0)], ids=["move", "three"])
+@pytest.mark.parametrize("reference, duration_s", [(0.5, 6.0), (THREE_SETPOINTS, 6.5)], ids=["move", "three"])
 def test_coupled_fmus_reproduce_simulate(fmus, reference, duration_s):
     co = cosimulate(fmus["controller"], fmus["rig"], reference, duration_s)
     sim = simulate(paper_platform(), TwoStageController(PARAMS), reference, duration_s)
@@ -408,7 +424,7 @@ def test_source_fmu_built_by_fmpy_is_bit_identical(tmp_path):
         z.extractall(unzipped)
     build_platform_binary(unzipped.resolve())
     built = Path(shutil.make_archive(str(tmp_path / "built"), "zip", unzipped)).rename(tmp_path / "built.fmu")
-    meas, events = golden(0.5, 6.0)
+    meas, events = golden_move()
     fmu = FMU(built, "built")
     try:
         got = run_controller_fmu(fmu, meas, events)

@@ -1,11 +1,14 @@
 /* fmu_controller.c: the two-stage controller with its safety supervisor as an FMU model
  * (hooks of fmu_model.h), on the exported flexlink_controller.c.
  *
- * The controller is sampled at the communication points. Its outputs at a point are the
- * command of flexlink_step for the inputs set at that point (direct feedthrough, no
- * computation delay): a get computes the step on a copy of the state, fmi2DoStep commits
- * it. A master that sets the inputs, reads the command and then steps the plant with it
- * reproduces flexlink's sampled-data loop. The set-point is passed to
+ * The controller is sampled at the communication points: fmi2DoStep(t, Ts) runs
+ * flexlink_step on the inputs set for t. Its outputs are that command, available both
+ * ways a master may ask: after setting the inputs and before fmi2DoStep (direct
+ * feedthrough: a get computes the step on a copy of the state, which fmi2DoStep then
+ * commits) and after fmi2DoStep until an input is set again. A master that reads the
+ * command and then steps the plant with it over [t, t + Ts) reproduces flexlink's
+ * sampled-data loop (no computation delay); a master that steps every FMU before
+ * exchanging values delays the command by one sample. The set-point is passed to
  * flexlink_set_reference at the first sample and whenever its value changes. Readings are
  * stamped with the communication time (always fresh); the sensor flags, e-stop, drive
  * trip and reset are inputs.
@@ -27,6 +30,7 @@ typedef struct {
     flexlink_state next;      /* committed + the step for the current inputs */
     flexlink_output out;      /* that step's output */
     int fresh;                /* next/out are up to date with the inputs */
+    int held;                 /* no value set since the last step: out is that step's command */
     int started;              /* a set-point has been passed */
     double reference_rad;     /* the set-point last passed */
     double now_s;
@@ -63,6 +67,11 @@ static void compute(Model *m) {
     m->fresh = 1;
 }
 
+/* the outputs: the step for the inputs set since the last fmi2DoStep, else that step's command */
+static void output(Model *m) {
+    if (!m->held) compute(m);
+}
+
 static int set_tuning(Model *m, unsigned vr, double v, const char **msg) {
     flexlink_tuning t = m->committed.ctrl.tuning;
     switch (vr) {
@@ -78,7 +87,7 @@ static int set_tuning(Model *m, unsigned vr, double v, const char **msg) {
         *msg = "tuning refused: values must be finite, K_p and thresholds >= 0, V_m_max, V_p_max > 0";
         return FMU_REFUSED;
     }
-    m->fresh = 0;
+    m->fresh = m->held = 0;
     return FMU_OK;
 }
 
@@ -101,7 +110,7 @@ int fmu_model_set_real(void *mm, unsigned vr, double v, int phase, const char **
         return FMU_NOT_NOW;
     default: return set_tuning(m, vr, v, msg);
     }
-    m->fresh = 0;
+    m->fresh = m->held = 0;
     return FMU_OK;
 }
 
@@ -128,7 +137,7 @@ int fmu_model_set_boolean(void *mm, unsigned vr, int v, int phase, const char **
     case VR_RESET: m->in.reset = b; break;
     default: return FMU_UNKNOWN;
     }
-    m->fresh = 0;
+    m->fresh = m->held = 0;
     return FMU_OK;
 }
 
@@ -140,8 +149,8 @@ int fmu_model_get_real(void *mm, unsigned vr, double *v) {
     case VR_GAMMA_COUP: *v = m->in.gamma_coup; return FMU_OK;
     case VR_V_TIP: *v = m->in.v_tip; return FMU_OK;
     case VR_THETA_T_REF: *v = m->theta_t_ref_rad; return FMU_OK;
-    case VR_V_M: compute(m); *v = m->out.command.V_m; return FMU_OK;
-    case VR_V_P: compute(m); *v = m->out.command.V_p; return FMU_OK;
+    case VR_V_M: output(m); *v = m->out.command.V_m; return FMU_OK;
+    case VR_V_P: output(m); *v = m->out.command.V_p; return FMU_OK;
     case VR_KP: *v = t->kp; return FMU_OK;
     case VR_MU: *v = t->mu_V; return FMU_OK;
     case VR_POSITION_TOL: *v = t->position_tol_rad; return FMU_OK;
@@ -156,9 +165,9 @@ int fmu_model_get_real(void *mm, unsigned vr, double *v) {
 int fmu_model_get_integer(void *mm, unsigned vr, int *v) {
     Model *m = (Model *)mm;
     switch (vr) {
-    case VR_STAGE: compute(m); *v = m->out.command.stage; return FMU_OK;
-    case VR_FAULT: compute(m); *v = m->out.fault; return FMU_OK;
-    case VR_REACTION: compute(m); *v = m->out.reaction; return FMU_OK;
+    case VR_STAGE: output(m); *v = m->out.command.stage; return FMU_OK;
+    case VR_FAULT: output(m); *v = m->out.fault; return FMU_OK;
+    case VR_REACTION: output(m); *v = m->out.reaction; return FMU_OK;
     }
     return FMU_UNKNOWN;
 }
@@ -172,7 +181,7 @@ int fmu_model_get_boolean(void *mm, unsigned vr, int *v) {
     case VR_ESTOP: *v = m->in.estop; return FMU_OK;
     case VR_DRIVE_TRIPPED: *v = m->in.drive_tripped; return FMU_OK;
     case VR_RESET: *v = m->in.reset; return FMU_OK;
-    case VR_BRAKE: compute(m); *v = m->out.command.brake; return FMU_OK;
+    case VR_BRAKE: output(m); *v = m->out.command.brake; return FMU_OK;
     }
     return FMU_UNKNOWN;
 }
@@ -191,5 +200,6 @@ int fmu_model_do_step(void *mm, double t_s, double h_s, const char **msg) {
     m->started = 1;
     m->now_s = t_s + h_s;
     m->fresh = 0;
+    m->held = 1;
     return FMU_OK;
 }
