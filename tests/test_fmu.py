@@ -45,7 +45,7 @@ CC = shutil.which("cc") or shutil.which("gcc") or shutil.which("clang")
 pytestmark = pytest.mark.skipif(CC is None, reason="no C compiler (cc, gcc or clang) on PATH: FMUs not compiled")
 PARAMS = paper_controller_parameters()
 TS = PARAMS.sample_time_s
-THREE_SETPOINTS = [(0.0, 0.5), (4.3, 0.2), (5.3, -0.3)]
+THREE_SETPOINTS = [(0.0, 0.5), (1.0, 0.3), (4.5, 0.1)]  # a retarget in stage 1, a new move from stage 2
 
 
 @pytest.fixture(scope="session")
@@ -347,12 +347,13 @@ def compare(co, sim, rel=None):
         assert np.array_equal(getattr(co, name), getattr(sim, name)), name
 
 
-@pytest.mark.parametrize("reference, duration_s", [(0.5, 6.0), (THREE_SETPOINTS, 6.5)], ids=["move", "three"])
+@pytest.mark.parametrize("reference, duration_s", [(0.5, 6.0), (THREE_SETPOINTS, 8.0)], ids=["move", "three"])
 def test_coupled_fmus_reproduce_simulate(fmus, reference, duration_s):
     co = cosimulate(fmus["controller"], fmus["rig"], reference, duration_s)
     sim = simulate(paper_platform(), TwoStageController(PARAMS), reference, duration_s)
     compare(co, sim)
-    assert Stage.STAGE2 in set(sim.stage.tolist())
+    entries = np.flatnonzero((sim.stage[1:] == Stage.STAGE2) & (sim.stage[:-1] != Stage.STAGE2))
+    assert len(entries) == (1 if np.isscalar(reference) else 2)
 
 
 def test_coupled_fmus_on_the_truth_rig(fmus):
