@@ -123,23 +123,29 @@ def test_model_descriptions_carry_units_starts_and_the_design(fmus):
     assert rig["brake"].start in (True, "true") and rig["v_tip"].unit == "m/s"
 
 
-def test_the_fmu_is_built_from_the_exported_c(fmus, tmp_path):
-    """One source of truth: the FMU's controller sources are export-c's files, and they build."""
-    export_c(PARAMS, tmp_path / "c")
-    src = tmp_path / "src"
-    with zipfile.ZipFile(fmus["controller"]) as z:
-        z.extractall(src)
-    for name in ("flexlink_controller.c", "flexlink_controller.h", "flexlink_parameters.h"):
-        assert (src / "sources" / name).read_text() == (tmp_path / "c" / name).read_text()
-    root = ElementTree.parse(src / "modelDescription.xml").getroot()
+def _compile_sources(fmu_path, directory):
+    """Compile every source file the FMU lists, warnings as errors."""
+    with zipfile.ZipFile(fmu_path) as z:
+        z.extractall(directory)
+    root = ElementTree.parse(directory / "modelDescription.xml").getroot()
     files = [f.get("name") for f in root.iter("File")]
-    assert "flexlink_controller.c" in files
     subprocess.run(
         [CC, "-std=c99", "-O2", "-ffp-contract=off", "-Wall", "-Wextra", "-Werror", "-pedantic", "-c", *files],
-        cwd=src / "sources",
+        cwd=directory / "sources",
         check=True,
         capture_output=True,
     )
+    return files
+
+
+def test_the_fmu_is_built_from_the_exported_c(fmus, tmp_path):
+    """One source of truth: the FMU's controller sources are export-c's files, and they build."""
+    export_c(PARAMS, tmp_path / "c")
+    files = _compile_sources(fmus["controller"], tmp_path / "src")
+    assert "flexlink_controller.c" in files
+    for name in ("flexlink_controller.c", "flexlink_controller.h", "flexlink_parameters.h"):
+        assert (tmp_path / "src" / "sources" / name).read_text() == (tmp_path / "c" / name).read_text()
+    assert "fmu_rig.c" in _compile_sources(fmus["rig"], tmp_path / "rig")
 
 
 # ---- the controller FMU on golden measurement sequences ----
