@@ -51,6 +51,12 @@ COMMANDS: dict[str, tuple[str, str, str, str]] = {
         "run the controller in real time against a rig",
     ),
     "export-c": ("flexlink.export.commands", "add_arguments", "run", "export the controller to C"),
+    "studio": (
+        "flexlink.studio.commands",
+        "add_arguments",
+        "run",
+        "design both stages interactively in the browser (local web page)",
+    ),
 }
 
 
