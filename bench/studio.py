@@ -105,7 +105,7 @@ def browser_round_trip(repeats: int) -> dict[str, float] | None:
     port = free_port()
     log = (work / "server.log").open("w")
     cmd = [sys.executable, "-m", "flexlink.cli", "studio", "--controller", str(ctrl), "--port", str(port)]
-    proc = subprocess.Popen(cmd + ["--out", str(work)], stdout=log, stderr=subprocess.STDOUT)
+    proc = subprocess.Popen([*cmd, "--out", str(work)], stdout=log, stderr=subprocess.STDOUT)
     try:
         deadline = time.monotonic() + 240
         while "open http" not in (work / "server.log").read_text() and time.monotonic() < deadline:
@@ -171,7 +171,8 @@ def main() -> int:
     if result.get("browser"):
         br = result["browser"]
         print(
-            f"browser: key press -> redraw median {br['key_to_redraw_median_ms']:.0f} ms, max {br['key_to_redraw_max_ms']:.0f} ms"
+            f"browser: key press -> redraw median {br['key_to_redraw_median_ms']:.0f} ms, "
+            f"max {br['key_to_redraw_max_ms']:.0f} ms"
         )
     print("targets: views <= 150 ms, band <= 1000 ms")
     return 0

@@ -17,7 +17,7 @@ from flexlink.control.paper import paper_controller_parameters
 from flexlink.model.calibrate import paper_physical_parameters
 from flexlink.sim.result import SimulationResult
 from flexlink.studio.files import save_controller
-from flexlink.studio.live import Knobs, LiveDesigner, bandpass_scaled
+from flexlink.studio.live import LiveDesigner, bandpass_scaled
 from flexlink.studio.moves import move_metrics, parse_setpoints
 from flexlink.studio.server import _authorised
 
