@@ -57,6 +57,12 @@ COMMANDS: dict[str, tuple[str, str, str, str]] = {
         "run",
         "export the controller and/or the rig as FMI 2.0 co-simulation FMUs",
     ),
+    "studio": (
+        "flexlink.studio.commands",
+        "add_arguments",
+        "run",
+        "design both stages interactively in the browser (local web page)",
+    ),
 }
 
 
