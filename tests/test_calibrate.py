@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import math
+from pathlib import Path
+
 import numpy as np
 import pytest
 from test_physical import fe_cantilever
@@ -110,3 +113,43 @@ def test_bad_input():
         calibrate(one, length_m=-1.0)
     with pytest.raises(ValueError, match="pea_x1_m"):
         calibrate(one, pea_x1_m=2.0)
+
+
+def test_calibrated_motor_keeps_the_identified_motor_with_the_residual_inertia():
+    from flexlink.model.physical import physical_modes
+
+    ident = paper_identified_link()
+    params = calibrate(ident).params
+    residual = physical_modes(params).residual_inertia_kg_m2
+    # the identified eq. (21) motor (J0 = 0.1 kg m^2) carries the 4-mode model's residual inertia
+    assert 0.0 < residual < 1e-3 and math.isclose(params.J0_kg_m2 + residual, 0.1, rel_tol=1e-12)
+    motor = physical_platform(params).motor
+    assert math.isclose(motor.drive_gain_rad_s2_per_V, ident.motor_gain, rel_tol=1e-12)
+    assert math.isclose(motor.viscous_per_s, ident.motor_pole, rel_tol=1e-12)
+    # with ten modes the hub gets the beam's total inertia: J0 + J_r(10) + sum gamma^2 = J0 + I_beam
+    ten = physical_platform(params.replace(n_modes=10))
+    i_beam = params.rho_kg_per_m * params.length_m**3 / 3 + params.tip_mass_kg * params.length_m**2
+    assert math.isclose(ten.motor.J0_kg_m2 + float(np.sum(ten.link.gamma**2)), params.J0_kg_m2 + i_beam, rel_tol=1e-10)
+
+
+def test_save_calibration_writes_the_users_rig_data(tmp_path):
+    from flexlink.config.model_file import load_model
+    from flexlink.model.calibrate import calibrate_model
+
+    src = tmp_path / "my_link.toml"
+    paper = (Path(__file__).resolve().parents[1] / "src/flexlink/data/paper.toml").read_text()
+    src.write_text(
+        paper.partition("[limits]")[0]
+        + "\n[limits]\nV_m_max = 12.5\nV_p_max = 80.0\n"
+        + "[physical]\nJ0_kg_m2 = 0.05\ncoulomb_friction_N_m = 0.03\nstatic_friction_N_m = 0.045\n"
+        + "length_m = 0.7\nvibrometer_window_rad = 0.02\n"
+    )
+    ident, extras = load_model(src)
+    out = tmp_path / "calibrated.toml"
+    save_calibration(calibrate_model(ident, extras), out)
+    back = load_physical_parameters(out)
+    assert (back.V_m_max, back.V_p_max) == (12.5, 80.0)
+    assert (back.coulomb_friction_N_m, back.static_friction_N_m) == (0.03, 0.045)
+    assert (back.length_m, back.vibrometer_window_rad) == (0.7, 0.02)
+    # the file's J0 is the identified model's: hub plus the residual inertia of the modes left out
+    assert math.isclose(physical_platform(back).motor.J0_kg_m2, 0.05, rel_tol=1e-12)

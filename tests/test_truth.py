@@ -136,3 +136,16 @@ def test_realistic_rig_completes_a_move():
     r = truth_rig(TruthRig(n_modes=4)).simulate(TwoStageController(params), 0.5, 6.0)
     assert 3.0 < r.switch_time_s < 5.5
     assert abs(r.theta_t[-1] - 0.5) < 2e-3
+
+
+def test_number_of_modes_has_one_source():
+    from flexlink.model.calibrate import paper_physical_parameters as ppp
+
+    six = ppp().replace(n_modes=6)
+    assert truth_rig(TruthRig(physical=six)).plant.link.n_modes == 6  # the link's own number
+    assert truth_rig(TruthRig()).plant.link.n_modes == 10  # the paper's link: the documented default
+    assert truth_rig(TruthRig(physical=six, n_modes=6)).plant.link.n_modes == 6
+    with pytest.raises(ValueError, match="TruthRig.n_modes = 8 conflicts with physical.n_modes = 6"):
+        TruthRig(physical=six, n_modes=8)
+    # an explicit keyword to truth_rig changes the link's number of modes (used by mode sweeps)
+    assert truth_rig(TruthRig(physical=six), n_modes=3).plant.link.n_modes == 3

@@ -14,6 +14,10 @@ What the identified transfer functions fix, and how (beam theory, ``flexlink.mod
    relative residuals (``x1`` given, 0 for a patch at the root as in the paper).
 5. Damping ratios: per mode from eq. (26). Motor (eq. 21): ``n K_m = gain J0``,
    ``nu = pole J0`` for the given ``J0`` (not identifiable, as in ``paper_platform``).
+   That ``J0`` is the identified model's: the rig's motor also carries the residual
+   inertia ``J_r`` of the modes beyond the identified ones (``flexlink.model.physical``),
+   so the physical hub inertia is ``J0 - J_r``. The calibrated ``n``-mode plant then has
+   the identified motor, and a truth rig with more modes the beam's total inertia.
 
 The length ``L`` is not identifiable either (it only converts ``w(L)`` to an angle).
 Per-mode correction factors ``k_i^id / k_i^beam`` and ``n_i^id / n_i^beam`` close the
@@ -26,6 +30,7 @@ import math
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment, minimize_scalar
@@ -37,6 +42,9 @@ from flexlink.model.physical import PhysicalParameters
 from flexlink.model.physical_file import save_physical_parameters
 from flexlink.model.plant import FlexibleLinkPlant
 from flexlink.model.platform import implied_tip_mass_ratio
+
+if TYPE_CHECKING:
+    from flexlink.config.model_file import ModelExtras
 
 
 @dataclass(frozen=True)
@@ -102,11 +110,17 @@ def calibrate(
     J0_kg_m2: float = 0.1,
     pea_x1_m: float = 0.0,
     coulomb_friction_N_m: float = 0.02,
+    static_friction_N_m: float | None = None,
     V_m_max: float = 10.0,
     V_p_max: float = 100.0,
     vibrometer_window_rad: float = 0.01,
 ) -> CalibrationResult:
-    """Physical parameters of ``identified_model`` (module docstring); defaults as ``paper_platform()``."""
+    """Physical parameters of ``identified_model`` (module docstring); defaults as ``paper_platform()``.
+
+    The rig data the transfer functions do not fix (``length_m``, ``J0_kg_m2``, friction,
+    voltage limits, vibrometer window) are copied into the result as given;
+    ``calibrate_model`` takes them from a model file's ``[physical]`` and ``[limits]``.
+    """
     ident = identified_model
     n = ident.n_modes
     if n < 2:
@@ -142,15 +156,23 @@ def calibrate(
             f"the PEA residues of eq. (26) {n_id.tolist()} cannot be matched in sign by a patch on "
             f"[{pea_x1_m}, x2] m (best fit gives {n_beam.tolist()}): check pea_x1_m and the mode order"
         )
+    # the identified motor carries the residual inertia of the modes beyond n (module docstring)
+    residual = beam.tip_mass_kg * length_m**2 + rho * length_m**3 / 3.0 - float(np.sum(modes.gamma**2))
+    if J0_kg_m2 <= residual:
+        raise ValueError(
+            f"J0_kg_m2 = {J0_kg_m2} kg m^2 is below the residual inertia {residual:.3g} kg m^2 of the modes "
+            f"beyond the {n} identified ones: give the identified model's hub inertia (eq. 21), which includes it"
+        )
     params = PhysicalParameters(
         rho_kg_per_m=rho,
         EI_N_m2=EI,
         length_m=length_m,
         tip_mass_kg=mu * rho * length_m,
-        J0_kg_m2=J0_kg_m2,
+        J0_kg_m2=J0_kg_m2 - max(residual, 0.0),
         nu_N_m_s_per_rad=ident.motor_pole * J0_kg_m2,
         nKm_N_m_per_V=ident.motor_gain * J0_kg_m2,
         coulomb_friction_N_m=coulomb_friction_N_m,
+        static_friction_N_m=static_friction_N_m,
         V_m_max=V_m_max,
         pea_x1_m=pea_x1_m,
         pea_x2_m=x2,
@@ -171,6 +193,27 @@ def calibrate(
         frequency_residual_eq26=w_beam / w26 - 1.0,
         coupling_residual=k_beam / k_id - 1.0,
         piezo_residual=n_beam / n_id - 1.0,
+    )
+
+
+def calibrate_model(identified_model: IdentifiedLink, extras: ModelExtras, pea_x1_m: float = 0.0) -> CalibrationResult:
+    """``calibrate`` with the rig data of a model file (``flexlink.config.model_file.load_model``).
+
+    Hub inertia, friction (Coulomb and static), length, vibrometer window and the voltage
+    limits come from the file's ``[physical]`` and ``[limits]`` tables, so that
+    ``save_calibration`` writes the user's values, not the defaults.
+    """
+    phys, limits = extras.physical, extras.limits
+    return calibrate(
+        identified_model,
+        length_m=phys.length_m,
+        J0_kg_m2=phys.J0_kg_m2,
+        pea_x1_m=pea_x1_m,
+        coulomb_friction_N_m=phys.coulomb_friction_N_m,
+        static_friction_N_m=phys.static_friction_N_m,
+        V_m_max=limits.V_m_max,
+        V_p_max=limits.V_p_max,
+        vibrometer_window_rad=phys.vibrometer_window_rad,
     )
 
 

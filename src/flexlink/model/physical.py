@@ -25,6 +25,22 @@ covers the gauge (``x1 = 0``) and ``D = 0`` otherwise (``strain_pea_N_m_per_V``
 overrides it; 0 switches it off). The plant carries ``h`` as
 ``ModalLink.hub_pea_N_m_per_V`` (it drives the free motor when both actuators run at
 once) and ``D`` as ``ModalLink.strain_pea_N_m_per_V``.
+
+Residual inertia (static correction). Truncated to ``n`` modes, the link adds
+``sum gamma_i^2`` to the hub's inertia instead of the link's ``I_beam = rho L^3 / 3 + m L^2
++ J_tip``: the modes beyond ``n`` follow the hub quasi-statically, and their reaction torque
+``J_r theta_m''`` with ``J_r = I_beam - sum gamma_i^2`` goes missing. ``physical_platform``
+adds ``J_r`` to the motor's inertia (``plant.motor.J0_kg_m2 = J0 + J_r``, drive gain
+``n K_m / (J0 + J_r)``, ``plant.notes["residual_inertia_kg_m2"]``), so the total is ``J0 +
+I_beam`` for any number of modes and the free-hub frequencies converge
+(``flexlink.model.open_loop.free_hub_frequencies``). ``J_r`` comes from the beam without the
+per-mode correction factors. The strain reading stays the truncated modal sum (it agrees
+with the hub torque whenever the motor is stuck or braked, ``theta_m'' = 0``).
+
+Beam-only use. The motor (``nu_N_m_s_per_rad``, ``nKm_N_m_per_V``) and the PEA
+(``pea_x2_m``, ``pea_moment_N_m_per_V``) may be left out for a pure beam check
+(``physical_modes``, free-hub frequencies): no patch means ``b_i = 0`` and no distortion;
+``physical_platform`` needs ``n K_m`` and says so when it is missing.
 """
 
 from __future__ import annotations
@@ -93,14 +109,14 @@ class PhysicalParameters:
     tip_mass_kg: float = 0.0
     tip_inertia_kg_m2: float = 0.0
     J0_kg_m2: float = 0.1
-    nu_N_m_s_per_rad: float
-    nKm_N_m_per_V: float
+    nu_N_m_s_per_rad: float = 0.0
+    nKm_N_m_per_V: float | None = None
     coulomb_friction_N_m: float = 0.0
     static_friction_N_m: float | None = None
     V_m_max: float = 10.0
     pea_x1_m: float = 0.0
-    pea_x2_m: float
-    pea_moment_N_m_per_V: float
+    pea_x2_m: float | None = None
+    pea_moment_N_m_per_V: float = 0.0
     V_p_max: float = 100.0
     n_modes: int = 4
     zeta: tuple[float, ...] = (0.002,)
@@ -116,9 +132,7 @@ class PhysicalParameters:
             "EI_N_m2": " (N m^2)",
             "length_m": " (m)",
             "J0_kg_m2": " (kg m^2)",
-            "nKm_N_m_per_V": " (N m/V)",
             "V_m_max": " (V)",
-            "pea_x2_m": " (m)",
             "V_p_max": " (V)",
             "vibrometer_window_rad": " (rad)",
         }
@@ -133,6 +147,9 @@ class PhysicalParameters:
             object.__setattr__(self, name, _number(name, getattr(self, name), unit=unit))
         for name, unit in non_negative.items():
             object.__setattr__(self, name, _number(name, getattr(self, name), strict=False, unit=unit))
+        for name, unit in (("nKm_N_m_per_V", " (N m/V)"), ("pea_x2_m", " (m)")):
+            if getattr(self, name) is not None:
+                object.__setattr__(self, name, _number(name, getattr(self, name), unit=unit))
         kp = _number("pea_moment_N_m_per_V", self.pea_moment_N_m_per_V, minimum=None, unit=" (N m/V)")
         object.__setattr__(self, "pea_moment_N_m_per_V", kp)
         if self.static_friction_N_m is not None:
@@ -147,12 +164,12 @@ class PhysicalParameters:
             d = _number("strain_pea_N_m_per_V", self.strain_pea_N_m_per_V, minimum=None, unit=" (N m/V)")
             object.__setattr__(self, "strain_pea_N_m_per_V", d)
         L = self.length_m
-        if self.pea_x2_m > L:
+        if self.pea_x2_m is not None and self.pea_x2_m > L:
             raise ValueError(
                 f"PhysicalParameters.pea_x2_m = {self.pea_x2_m} m puts the PEA patch outside the link "
                 f"(length_m = {L} m): use 0 <= pea_x1_m < pea_x2_m <= length_m"
             )
-        if self.pea_x1_m >= self.pea_x2_m:
+        if self.pea_x2_m is not None and self.pea_x1_m >= self.pea_x2_m:
             raise ValueError(
                 f"PhysicalParameters.pea_x1_m = {self.pea_x1_m} m must be smaller than pea_x2_m = {self.pea_x2_m} m"
             )
@@ -182,15 +199,35 @@ class PhysicalParameters:
         return self.tip_mass_kg / (self.rho_kg_per_m * self.length_m)
 
     @property
+    def beam_inertia_kg_m2(self) -> float:
+        """``I_beam = rho L^3 / 3 + m L^2 + J_tip``: the link's inertia about the hub axis."""
+        L = self.length_m
+        return self.rho_kg_per_m * L**3 / 3.0 + self.tip_mass_kg * L**2 + self.tip_inertia_kg_m2
+
+    @property
+    def has_pea(self) -> bool:
+        """Whether a PEA patch is given (``pea_x2_m``)."""
+        return self.pea_x2_m is not None
+
+    @property
     def beam(self) -> BeamParameters:
         return BeamParameters(self.rho_kg_per_m, self.EI_N_m2, self.length_m, self.tip_mass_kg, self.tip_inertia_kg_m2)
 
-    def motor(self) -> MotorParameters:
-        """Motor and drive of eq. (1) in the plant's form (``n K_m / J0``, ``nu / J0``)."""
+    def motor(self, residual_inertia_kg_m2: float = 0.0) -> MotorParameters:
+        """Motor and drive of eq. (1) in the plant's form (``n K_m / J``, ``nu / J``, ``J = J0 + J_r``).
+
+        ``residual_inertia_kg_m2``: ``J_r`` of the modes left out (module docstring).
+        """
+        if self.nKm_N_m_per_V is None:
+            raise ValueError(
+                "PhysicalParameters.nKm_N_m_per_V is needed for the motor (a beam-only parameter set has none): "
+                "give the torque constant times gear ratio in N m/V"
+            )
+        J = self.J0_kg_m2 + _number("residual_inertia_kg_m2", residual_inertia_kg_m2, strict=False)
         return MotorParameters(
-            drive_gain_rad_s2_per_V=self.nKm_N_m_per_V / self.J0_kg_m2,
-            viscous_per_s=self.nu_N_m_s_per_rad / self.J0_kg_m2,
-            J0_kg_m2=self.J0_kg_m2,
+            drive_gain_rad_s2_per_V=self.nKm_N_m_per_V / J,
+            viscous_per_s=self.nu_N_m_s_per_rad / J,
+            J0_kg_m2=J,
             coulomb_friction_N_m=self.coulomb_friction_N_m,
             static_friction_N_m=self.static_friction_N_m,
             V_m_max=self.V_m_max,
@@ -245,6 +282,7 @@ class PhysicalModes:
     piezo_residue: np.ndarray
     hub_pea_N_m_per_V: float
     strain_distortion_N_m_per_V: float
+    residual_inertia_kg_m2: float
 
 
 def physical_modes(params: PhysicalParameters) -> PhysicalModes:
@@ -252,16 +290,23 @@ def physical_modes(params: PhysicalParameters) -> PhysicalModes:
     modes = beam_modes(params.beam, params.n_modes)
     n = params.n_modes
     c = modes.coupling_gain * _per_mode(params.coupling_correction, n)
-    b = modes.pea_gains(params.pea_x1_m, params.pea_x2_m, params.pea_moment_N_m_per_V)
-    b = b * _per_mode(params.pea_correction, n)
+    if params.pea_x2_m is None:
+        b = np.zeros(n)
+    else:
+        b = modes.pea_gains(params.pea_x1_m, params.pea_x2_m, params.pea_moment_N_m_per_V)
+        b = b * _per_mode(params.pea_correction, n)
     zeta = modal_damping(params.zeta, params.damping_rule, modes.omega_rad_s)
     h = float(np.sum(modes.gamma * b))
-    if params.strain_pea_N_m_per_V is None:
+    if params.pea_x2_m is None:
+        d = 0.0
+    elif params.strain_pea_N_m_per_V is None:
         # the patch covers the gauge at the root: it reads the piezo moment (module docstring)
         d = -params.pea_moment_N_m_per_V if params.pea_x1_m == 0.0 else 0.0
     else:
         d = params.strain_pea_N_m_per_V
-    return PhysicalModes(modes, zeta, c, b, -c * modes.gamma, modes.phi_tip * b, h, d)
+    # the modes beyond n follow the hub statically: their inertia (module docstring), >= 0 up to rounding
+    residual = max(params.beam_inertia_kg_m2 - float(np.sum(modes.gamma**2)), 0.0)
+    return PhysicalModes(modes, zeta, c, b, -c * modes.gamma, modes.phi_tip * b, h, d, residual)
 
 
 def physical_platform(params: PhysicalParameters, name: str = "physical") -> FlexibleLinkPlant:
@@ -279,7 +324,7 @@ def physical_platform(params: PhysicalParameters, name: str = "physical") -> Fle
         hub_pea_N_m_per_V=pm.hub_pea_N_m_per_V,
     )
     return FlexibleLinkPlant(
-        motor=params.motor(),
+        motor=params.motor(pm.residual_inertia_kg_m2),
         link=link,
         V_p_max=params.V_p_max,
         vibrometer_window_rad=params.vibrometer_window_rad,
@@ -288,5 +333,6 @@ def physical_platform(params: PhysicalParameters, name: str = "physical") -> Fle
             "tip_mass_ratio": params.tip_mass_ratio,
             "hub_pea_N_m_per_V": pm.hub_pea_N_m_per_V,
             "strain_distortion_N_m_per_V": pm.strain_distortion_N_m_per_V,
+            "residual_inertia_kg_m2": pm.residual_inertia_kg_m2,
         },
     )

@@ -3,7 +3,8 @@
 Compared with the 4-mode identified model the controllers were designed on, the truth
 rig has
 
-* ``n_modes`` (default 10) Euler-Bernoulli modes from physics (``flexlink.model.physical``;
+* ``n_modes`` (default 10 on the paper's link; a user's link keeps its own
+  ``PhysicalParameters.n_modes``) Euler-Bernoulli modes from physics (``flexlink.model.physical``;
   the default link is the paper's, calibrated by ``flexlink.model.calibrate``: modes 1-4
   match eqs. 24 and 26, higher modes are pure beam theory with the last identified damping),
 * an optional payload change (``tip_mass_ratio``, ``mu = m / (rho L)``),
@@ -39,21 +40,25 @@ from flexlink.sim.result import SimulationResult
 from flexlink.sim.simulator import SetPoints, simulate
 
 UNLIMITED_V = 1e9  # amplifier limit used when saturation is switched off [V]
+DEFAULT_MODES = 10  # modes of the default truth rig (the paper's link)
 
 
 @dataclass(frozen=True, kw_only=True)
 class TruthRig:
     """Configuration of the truth rig (module docstring); defaults are the realistic rig.
 
-    ``physical``: the link (None: ``paper_physical_parameters()``); ``n_modes`` (>= 1,
-    default 10); ``tip_mass_ratio``: payload ``m / (rho L)`` (None: that of ``physical``);
+    ``physical``: the link (None: ``paper_physical_parameters()``); ``n_modes`` (>= 1):
+    None takes ``physical.n_modes`` (``DEFAULT_MODES`` for the paper's link); a value that
+    differs from a given ``physical.n_modes`` is an error, so the number of modes has one
+    source (``truth_rig(config, n_modes=k)`` changes both); ``tip_mass_ratio``: payload
+    ``m / (rho L)`` (None: that of ``physical``);
     ``sensors``: ``SensorParameters`` (``SensorParameters.ideal()`` for exact readings);
     ``saturation``, ``friction``, ``strain_distortion``: switches;
     ``command_delay_samples``: computation delay (0 = none).
     """
 
     physical: PhysicalParameters | None = None
-    n_modes: int = 10
+    n_modes: int | None = None
     tip_mass_ratio: float | None = None
     sensors: SensorParameters = field(default_factory=SensorParameters)
     saturation: bool = True
@@ -63,8 +68,13 @@ class TruthRig:
 
     def __post_init__(self) -> None:
         n = self.n_modes
-        if isinstance(n, bool) or not isinstance(n, int) or n < 1:
-            raise ValueError(f"TruthRig.n_modes must be an integer >= 1, got {n!r}")
+        if n is not None and (isinstance(n, bool) or not isinstance(n, int) or n < 1):
+            raise ValueError(f"TruthRig.n_modes must be an integer >= 1 or None, got {n!r}")
+        if n is not None and self.physical is not None and n != self.physical.n_modes:
+            raise ValueError(
+                f"TruthRig.n_modes = {n} conflicts with physical.n_modes = {self.physical.n_modes}: "
+                f"give the number of modes once (physical.replace(n_modes={n}), or leave TruthRig.n_modes out)"
+            )
         if self.tip_mass_ratio is not None:
             mu = float(self.tip_mass_ratio)
             if not math.isfinite(mu) or mu < 0:
@@ -91,7 +101,7 @@ class TruthRig:
     def physical_parameters(self) -> PhysicalParameters:
         """The link with this rig's modes, payload and switches applied."""
         p = self.physical or paper_physical_parameters()
-        changes: dict[str, object] = {"n_modes": self.n_modes, "vibrometer_window_rad": self._window(p)}
+        changes: dict[str, object] = {"n_modes": self.modes, "vibrometer_window_rad": self._window(p)}
         if self.tip_mass_ratio is not None:
             changes["tip_mass_kg"] = float(self.tip_mass_ratio) * p.rho_kg_per_m * p.length_m
         if not self.saturation:
@@ -101,6 +111,13 @@ class TruthRig:
         if not self.strain_distortion:
             changes["strain_pea_N_m_per_V"] = 0.0
         return p.replace(**changes)
+
+    @property
+    def modes(self) -> int:
+        """The number of modes this rig simulates (class docstring)."""
+        if self.n_modes is not None:
+            return self.n_modes
+        return DEFAULT_MODES if self.physical is None else self.physical.n_modes
 
     def _window(self, p: PhysicalParameters) -> float:
         w = self.sensors.vibrometer_window_rad
@@ -134,6 +151,11 @@ def truth_rig(config: TruthRig | None = None, **overrides: object) -> TruthRigSe
         unknown = set(overrides) - set(values)
         if unknown:
             raise ValueError(f"TruthRig has no field(s) {sorted(unknown)}")
+        n = overrides.get("n_modes")
+        physical = overrides.get("physical", values["physical"])
+        if n is not None and isinstance(physical, PhysicalParameters):
+            # an explicit number of modes applies to the given link (one source: physical.n_modes)
+            overrides = overrides | {"physical": physical.replace(n_modes=n), "n_modes": None}
         config = TruthRig(**(values | overrides))  # type: ignore[arg-type]
     plant = physical_platform(config.physical_parameters(), name="truth")
     return TruthRigSetup(plant, TruthSensors(config.sensors), config.command_delay_samples)
