@@ -275,6 +275,17 @@ FIGURES = {
 }
 
 
+def remove_figures(out_dir: Path) -> list[str]:
+    """Delete the figures a design run writes (``FIGURES``) from ``out_dir``; returns their names."""
+    removed = []
+    for name in FIGURES:
+        path = out_dir / name
+        if path.is_file():
+            path.unlink()
+            removed.append(name)
+    return removed
+
+
 def write_figures(report: DesignReport, out_dir: Path, plt) -> list[str]:
     """Draw every figure into ``out_dir``; returns the file names."""
     written = []

@@ -205,7 +205,12 @@ def markdown(data: dict, figures: list[str]) -> str:
         lines.append(f"| {i + 1} | {n[0]:.5g} s / (s^2 + {d[1]:.5g} s + {d[2]:.6g}) |")
     lines += [
         "",
-        f"Signs: {pd_['filter_signs_from']}. K_p maximises the {pd_['objective']} objective on the root locus.",
+        f"Signs: {pd_['filter_signs_from']}. "
+        + (
+            f"K_p was fixed by the user; the table gives its {pd_['objective']} objective on the root locus."
+            if pd_["fixed"]
+            else f"K_p maximises the {pd_['objective']} objective on the root locus."
+        ),
         "",
         "| | K_p | min damping | objective |",
         "|---|---|---|---|",
@@ -271,9 +276,10 @@ def markdown(data: dict, figures: list[str]) -> str:
 
 def write_report(report: DesignReport, out_dir: Path, plt=None) -> dict[str, object]:
     """``design.json``, ``design.md`` and (if ``plt`` is given) the figures."""
-    from flexlink.design.figures import write_figures
+    from flexlink.design.figures import remove_figures, write_figures
 
     out_dir.mkdir(parents=True, exist_ok=True)
+    remove_figures(out_dir)  # a run without figures must not leave an earlier run's behind
     data = write_json(report, out_dir / "design.json")
     figures = write_figures(report, out_dir, plt) if plt is not None else []
     (out_dir / "design.md").write_text(markdown(data, figures))
