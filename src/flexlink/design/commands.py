@@ -175,28 +175,12 @@ def write_timeseries(result: SimulationResult, path: Path) -> None:
             w.writerow([repr(v) if isinstance(v, float) else v for v in row])
 
 
-def plot_simulation(result: SimulationResult, path: Path, title: str) -> None:
+def plot_simulation(result: SimulationResult, path: Path, title: str, done_v_tip_m_s: float | None = None) -> None:
+    """``simulation.png`` (``flexlink.plot.timeseries.run_figure``)."""
+    from flexlink.plot.timeseries import run_figure, trace_from_result
+
     plt = _pyplot()
-    fig, axes = plt.subplots(4, 1, figsize=(8, 9), sharex=True)
-    axes[0].plot(result.t, result.reference, "k--", lw=1, label="set-point")
-    axes[0].plot(result.t, result.theta_m, label="theta_m (motor)")
-    axes[0].plot(result.t, result.theta_t, label="theta_t (tip)")
-    axes[0].set_ylabel("angle [rad]")
-    axes[1].plot(result.t, result.V_m, label="V_m")
-    axes[1].plot(result.t, result.V_p, label="V_p", lw=0.8)
-    axes[1].set_ylabel("voltage [V]")
-    axes[2].plot(result.t, result.v_tip, color="tab:red", lw=0.7, label="v_tip")
-    axes[2].set_ylabel("tip speed [m/s]")
-    axes[3].step(result.t, result.stage, where="post", label="stage (1 stage 1, 2 brake, 3 stage 2, 4 done)")
-    axes[3].set_ylabel("supervisor stage")
-    axes[3].set_xlabel("time [s]")
-    for ax in axes:
-        for ts in result.switch_times_s:
-            ax.axvline(ts, color="k", ls=":", lw=0.8)
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=7, loc="upper right")
-    fig.suptitle(title)
-    fig.tight_layout()
+    fig = run_figure(plt, trace_from_result(result), title, done_v_tip_m_s)
     fig.savefig(path, dpi=110)
     plt.close(fig)
 
@@ -217,7 +201,8 @@ def run_simulate(args: argparse.Namespace) -> int:
     (out / "metrics.json").write_text(json.dumps(clean, indent=2) + "\n")
     if not args.no_figures:
         source = args.controller or "designed in memory"
-        plot_simulation(result, out / "simulation.png", f"{extras.name}: controller {source}")
+        title = f"{extras.name}: controller {source}" + (" (stage 1 only: --stage1-only)" if args.stage1_only else "")
+        plot_simulation(result, out / "simulation.png", title, params.switching.done_v_tip_m_s)
     print(
         f"simulated {duration:g} s of model {extras.name}: switch {_fmt(metrics.switch_time_s)} s, settling "
         f"{_fmt(metrics.settling_time_s)} s, final error {metrics.final_error_rad:.3g} rad; wrote {out}/timeseries.csv"
