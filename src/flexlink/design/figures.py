@@ -17,15 +17,7 @@ from flexlink.design.outer import PAPER_OUTER, Stage1Poles, stage1_matrix
 from flexlink.design.piezo import objective, stage2_matrix
 from flexlink.design.switching import stage1_only_run
 from flexlink.design.tracking import upper
-
-
-def _zeta_lines(ax, rmax: float, imax: float) -> None:
-    """Lines of constant damping ratio, labelled inside the axes ``[-rmax, 0] x [0, imax]``."""
-    for z in (0.05, 0.2, 0.5, 0.7):
-        c, s = -z, math.sqrt(1.0 - z * z)
-        reach = min(rmax / z, imax / s)
-        ax.plot([0.0, 2 * reach * c], [0.0, 2 * reach * s], color="0.85", lw=0.8, zorder=0)
-        ax.text(0.8 * reach * c, 0.8 * reach * s, f"ζ = {z:g}", color="0.55", fontsize=7, ha="right", va="bottom")
+from flexlink.plot.damping_grid import damping_grid, frame_poles
 
 
 def _locus(ax, points: np.ndarray, gains: np.ndarray, label: str, cmap: str = "viridis"):
@@ -52,39 +44,55 @@ def fig_stage1_locus(report: DesignReport, plt):
     w2 = ident.omega_rad_s[min(1, ident.n_modes - 1)]
     rmax = 3.0 * report.servo.dominant_pole_rad_s
     imax = 1.3 * w2 if ident.n_modes > 1 else 3 * ident.omega_rad_s[0]
-    _zeta_lines(ax, rmax, imax)
     ax.axvline(-report.outer.criterion_per_s, color="r", ls=":", lw=1, label="criterion (slowest first-mode decay)")
     ax.set_xlim(-rmax, 0.05 * rmax)
     ax.set_ylim(0.0, imax)
+    damping_grid(ax)
     ax.set_xlabel("Re s [1/s]")
     ax.set_ylabel("Im s [rad/s]")
     ax.set_title("Stage 1 root locus in Kc (servo fast pair near -a off the left edge)")
-    fig.colorbar(sc, ax=ax, label="Kc")
+    fig.colorbar(sc, ax=ax, label="Kc [rad / (N m)]")
     ax.legend(fontsize=7, loc="upper left")
     ax.grid(alpha=0.3)
     return fig
 
 
+def _smooth(gk: np.ndarray, gl: np.ndarray, crit: np.ndarray, factor: int = 4):
+    """The criterion on a grid ``factor`` times finer (bicubic in log Kc, log lambda) where it is all stable."""
+    if np.any(~np.isfinite(crit)) or np.any(crit <= 0) or min(crit.shape) < 4:
+        return gk, gl, crit
+    from scipy.interpolate import RectBivariateSpline
+
+    lk, ll = np.log(gk), np.log(gl)
+    spline = RectBivariateSpline(lk, ll, crit, kx=3, ky=3)
+    fk = np.linspace(lk[0], lk[-1], factor * lk.size)
+    fl = np.linspace(ll[0], ll[-1], factor * ll.size)
+    return np.exp(fk), np.exp(fl), np.maximum(spline(fk, fl), 0.0)
+
+
 def fig_outer_criterion(report: DesignReport, plt):
-    """The criterion over the design grid, and on a finer grid around the optimum and the paper's pair."""
+    """The criterion over the search grid (cells as evaluated), and smooth contours around the optimum."""
     od = report.outer
     tracker = Stage1Poles(report.ident, report.parameters.servo)
     kc0, lam0 = od.parameters.Kc, od.parameters.lam
     kcs = [kc0, PAPER_OUTER.Kc]
     lams = [lam0, PAPER_OUTER.lam]
-    fine_kc = np.geomspace(min(kcs) / 2.0, max(kcs) * 2.0, 21)
-    fine_lam = np.geomspace(min(lams) / 2.0, max(lams) * 2.0, 21)
+    fine_kc = np.geomspace(min(kcs) / 2.0, max(kcs) * 2.0, 31)
+    fine_lam = np.geomspace(min(lams) / 2.0, max(lams) * 2.0, 31)
     fine = np.array([[tracker.criterion(k, lam) for lam in fine_lam] for k in fine_kc])
-    grids = [(fine_kc, fine_lam, fine, "around the optimum and the paper's pair")]
+    grids = [(fine_kc, fine_lam, fine, "around the optimum and the paper's pair", True)]
     if od.grid_criterion.size:
-        grids.insert(0, (od.grid_Kc, od.grid_lambda, od.grid_criterion, "search grid"))
-    fig, axes = plt.subplots(1, len(grids), figsize=(6.2 * len(grids), 5), squeeze=False)
-    for ax, (gk, gl, crit, what) in zip(axes[0], grids, strict=True):
+        grids.insert(0, (od.grid_Kc, od.grid_lambda, od.grid_criterion, "search grid, cell per evaluation", False))
+    fig, axes = plt.subplots(1, len(grids), figsize=(6.4 * len(grids), 5.2), squeeze=False, layout="constrained")
+    for ax, (gk, gl, crit, what, smooth) in zip(axes[0], grids, strict=True):
         z = np.where(crit > 0, crit, np.nan)
-        cs = ax.contourf(gk, gl, z.T, levels=20, cmap="viridis")
-        fig.colorbar(cs, ax=ax, label="min |Re p| of the first-mode poles [1/s]")
-        if np.any(np.isnan(z)):
-            ax.contour(gk, gl, np.where(np.isnan(z), 0, 1).T, levels=[0.5], colors="k", linewidths=0.8)
+        if smooth:
+            sk, sl, sz = _smooth(gk, gl, z)
+            cs = ax.contourf(sk, sl, sz.T, levels=24, cmap="viridis")
+            ax.contour(sk, sl, sz.T, levels=cs.levels[::4], colors="w", linewidths=0.4, alpha=0.6)
+        else:
+            cs = ax.pcolormesh(gk, gl, z.T, shading="nearest", cmap="viridis")
+        fig.colorbar(cs, ax=ax, label="criterion: min |Re p| of the first-mode poles [1/s]")
         label = "fixed" if od.fixed else "optimum"
         ax.plot(kc0, lam0, "r*", ms=14, label=f"{label} ({kc0:.3g}, {lam0:.3g}): {od.criterion_per_s:.3g} 1/s")
         ax.plot(
@@ -95,13 +103,14 @@ def fig_outer_criterion(report: DesignReport, plt):
             ms=10,
             label=f"paper (0.84, 4.76): {od.paper_criterion_per_s:.3g} 1/s",
         )
+        if np.any(np.isnan(z)):
+            ax.fill_between([], [], facecolor="w", edgecolor="k", lw=0.6, label="unstable (blank)")
         ax.set_xscale("log")
         ax.set_yscale("log")
         ax.set_xlabel("Kc [rad / (N m)]")
         ax.set_ylabel("lambda [1/s]")
-        ax.set_title(f"Outer-loop criterion, {what} (blank: unstable)", fontsize=9)
+        ax.set_title(f"Outer-loop criterion, {what}", fontsize=9)
         ax.legend(fontsize=7, loc="lower left")
-    fig.tight_layout()
     return fig
 
 
@@ -113,25 +122,30 @@ def fig_stage2_locus(report: DesignReport, plt):
     pts = np.array([np.linalg.eigvals(stage2_matrix(ident, piezo, k)) for k in gains])
     p = report.stage2_poles
     p153 = np.linalg.eigvals(stage2_matrix(ident, piezo, report.piezo.paper_kp))
-    fig, axes = plt.subplots(1, 2, figsize=(12, 5.2))
+    fig, axes = plt.subplots(1, 2, figsize=(12, 5.6), layout="constrained")
     w = ident.omega_rad_s
-    views = [(1.15 * float(np.max(np.abs(pts[0].imag))), "all modes")]
+    upper_pts = pts[pts.imag >= 0]
+    views = [(1.08 * float(np.max(upper_pts.imag)), "all modes")]
     views.append((1.4 * (w[1] if w.size > 1 else w[0]), "zoom on the lowest modes"))
     for ax, (imax, what) in zip(axes, views, strict=True):
-        sc = _locus(ax, pts, gains, "poles, K_p from 0 to past the stable range")
+        sc = _locus(ax, pts, gains, "closed-loop poles, K_p from 0 to past the stable range")
         ax.plot(pts[0].real, pts[0].imag, "kx", ms=8, label="K_p = 0 (modes, filters)")
         ax.plot(p.real, p.imag, "o", color="r", ms=5, label=f"design K_p = {piezo.kp:.4g}")
         ax.plot(p153.real, p153.imag, "^", mfc="none", mec="tab:orange", ms=8, label="paper K_p = 153")
-        inside = np.abs(pts.imag) <= imax
-        rmax = min(1.1 * float(np.max(-pts.real[inside])), imax)
-        _zeta_lines(ax, rmax, imax)
-        ax.set_xlim(-rmax, 0.08 * rmax)
+        inside = (pts.imag >= 0) & (pts.imag <= imax)
+        re = pts.real[inside]
+        left = 1.08 * float(np.min(re))
+        right = max(0.06 * -left, 1.08 * float(np.max(re)))
+        ax.set_xlim(left, right)
         ax.set_ylim(0.0, imax)
+        damping_grid(ax)
+        ax.axvline(0.0, color="0.4", lw=0.8)
         ax.set_xlabel("Re s [1/s]")
         ax.set_ylabel("Im s [rad/s]")
         ax.set_title(f"Stage 2 root locus in K_p ({what})")
         ax.grid(alpha=0.3)
-    axes[0].legend(fontsize=7, loc="upper left")
+    handles, labels = axes[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="outside lower center", ncols=4, fontsize=8, markerscale=1.5)
     fig.colorbar(sc, ax=axes, label="K_p [V s/m]")
     return fig
 
@@ -173,29 +187,36 @@ def fig_stage2_kp(report: DesignReport, plt):
 
 
 def fig_pole_map(report: DesignReport, plt):
+    """Closed-loop poles against the open-loop modes each loop starts from (eq. 24 / eq. 26)."""
     ident = report.ident
-    fig, axes = plt.subplots(1, 2, figsize=(11, 5))
-    open_loop = np.concatenate([np.roots(m.piezo_den) for m in ident.modes])
-    for ax, poles, title in (
-        (axes[0], report.stage1_poles, "stage 1 (moving link, identified model)"),
-        (axes[1], report.stage2_poles, "stage 2 (braked link)"),
-    ):
-        ol = upper(open_loop)
-        cl = upper(poles)
-        ax.plot(ol.real, ol.imag, "kx", ms=8, label="open-loop modes (eq. 26)")
+    fig, axes = plt.subplots(1, 2, figsize=(12, 5.2), layout="constrained")
+    coupling_modes = np.concatenate([np.roots(m.coupling_den) for m in ident.modes])
+    piezo_modes = np.concatenate([np.roots(m.piezo_den) for m in ident.modes])
+    panels = (
+        (axes[0], report.stage1_poles, coupling_modes, "eq. 24", "stage 1 (moving link, identified model)"),
+        (axes[1], report.stage2_poles, piezo_modes, "eq. 26", "stage 2 (braked link)"),
+    )
+    for ax, poles, modes, eq, title in panels:
+        ol, cl = upper(modes), upper(poles)
+        shown, far = frame_poles(np.concatenate((ol, cl)))
+        ax.plot(ol.real, ol.imag, "kx", ms=8, label=f"open-loop modes ({eq})")
         ax.plot(cl.real, cl.imag, "o", mfc="none", mec="r", ms=7, label="closed loop")
         if poles is report.stage1_poles:
             f = upper(report.first_mode_poles)
             ax.plot(f.real, f.imag, "o", color="r", ms=4, label="first-mode poles (criterion)")
-        ax.set_xscale("symlog", linthresh=1.0)
-        ax.set_xlabel("Re s [1/s] (symmetric log)")
+        left = 1.1 * float(np.min(shown.real))
+        ax.set_xlim(left, -0.06 * left)
+        ax.set_ylim(0.0, 1.1 * float(np.max(shown.imag)))
+        damping_grid(ax)
+        ax.axvline(0.0, color="0.4", lw=0.8)
+        if far.size:
+            ax.plot([], [], " ", label="off the left edge: " + ", ".join(f"{z.real:.0f}{z.imag:+.0f}j" for z in far))
+        ax.set_xlabel("Re s [1/s]")
         ax.set_ylabel("Im s [rad/s]")
         ax.set_title(title)
-        ax.set_ylim(bottom=-0.03 * ax.get_ylim()[1])
-        ax.grid(alpha=0.3, which="both")
-        ax.legend(fontsize=7, loc="upper left")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, loc="upper left", framealpha=0.9)
     fig.suptitle("Pole maps (upper half plane; conjugates omitted)")
-    fig.tight_layout()
     return fig
 
 

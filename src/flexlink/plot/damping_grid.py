@@ -19,6 +19,7 @@ def damping_grid(ax, zetas: tuple[float, ...] = DAMPING_RATIOS, color: str = "0.
     y0, y1 = ax.get_ylim()
     if x0 >= 0 or y1 <= 0:
         return
+    placed: list[tuple[float, float]] = []  # label positions in axes fractions
     for z in zetas:
         c, s = -z, math.sqrt(1.0 - z * z)
         # the ray leaves the frame at the left edge or the top edge, whichever comes first
@@ -29,7 +30,10 @@ def damping_grid(ax, zetas: tuple[float, ...] = DAMPING_RATIOS, color: str = "0.
         va = "top" if math.isclose(ye, y1, rel_tol=1e-9) else "bottom"
         xt = xe + 0.01 * (x1 - x0) if ha == "left" else xe
         yt = ye - 0.01 * (y1 - y0) if va == "top" else ye
-        ax.text(xt, yt, f"ζ={z:g}", color="0.45", fontsize=7, ha=ha, va=va, zorder=0, clip_on=True)
+        frac = ((xt - x0) / (x1 - x0), (yt - y0) / (y1 - y0))
+        if all(abs(frac[0] - u) + abs(frac[1] - v) > 0.09 for u, v in placed):
+            ax.text(xt, yt, f"ζ={z:g}", color="0.45", fontsize=7, ha=ha, va=va, zorder=0, clip_on=True)
+            placed.append(frac)
     ax.set_xlim(x0, x1)
     ax.set_ylim(y0, y1)
 

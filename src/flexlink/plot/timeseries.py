@@ -88,7 +88,8 @@ def run_figure(plt, main: Trace, title: str, done_v_tip_m_s: float | None = None
             ax_ang.plot(tr.t_s, tr.theta_t_rad, color=colours["theta_t"], label="theta_t (tip)" + suffix, **style)
         ax_vm.plot(tr.t_s, tr.V_m_V, color="0.5" if sim else colours["V_m"], label="V_m" + suffix, **style)
         ax_vp.plot(tr.t_s, tr.V_p_V, color="0.5" if sim else colours["V_p"], label="V_p" + suffix, **style)
-        ax_v.semilogy(tr.t_s, _masked_abs(tr), color="0.5" if sim else colours["v"], label="|v_tip| (gaps: not valid)" + suffix, **style)
+        v_label = "|v_tip| (gaps: not valid)" + suffix
+        ax_v.semilogy(tr.t_s, _masked_abs(tr), color="0.5" if sim else colours["v"], label=v_label, **style)
         ax_st.step(tr.t_s, tr.stage, where="post", color="0.5" if sim else "k", label="stage" + suffix, **style)
     ax_ang.set_ylabel("angle [rad]")
     ax_vm.set_ylabel("motor V_m [V]")
