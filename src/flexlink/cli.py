@@ -51,6 +51,12 @@ COMMANDS: dict[str, tuple[str, str, str, str]] = {
         "run the controller in real time against a rig",
     ),
     "export-c": ("flexlink.export.commands", "add_arguments", "run", "export the controller to C"),
+    "plot": (
+        "flexlink.plot.commands",
+        "add_arguments",
+        "run",
+        "draw a run or experiment log (stages, voltages, log |v_tip|, lateness, faults), optionally against simulation",
+    ),
 }
 
 

@@ -14,12 +14,13 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from flexlink.analysis.rootlocus import RootLocus
+from flexlink.plot.damping_grid import damping_grid
 from flexlink.sim.result import SimulationResult
 
 
 def _pole_axes(ax: plt.Axes, title: str) -> None:
     ax.axvline(0.0, color="0.5", lw=0.8)
-    ax.set_xlabel("Re(s) [rad/s]")
+    ax.set_xlabel("Re(s) [1/s]")
     ax.set_ylabel("Im(s) [rad/s]")
     ax.set_title(title)
     ax.grid(True, alpha=0.3)
@@ -52,7 +53,8 @@ def root_locus_figure(
     if xlim is not None:
         ax.set_xlim(*xlim)
     ax.set_ylim(bottom=0.0)
-    ax.legend(loc="upper left", fontsize=8)
+    damping_grid(ax)
+    ax.legend(loc="upper left", fontsize=8, framealpha=0.9)
     return fig
 
 
@@ -66,8 +68,9 @@ def pole_map_figure(sets: dict[str, np.ndarray], title: str, zoom_xlim: tuple[fl
     _pole_axes(ax, title)
     if zoom_xlim is not None:
         ax.set_xlim(*zoom_xlim)
-    ax.set_ylim(bottom=-5.0)
-    ax.legend(fontsize=8)
+    ax.set_ylim(bottom=0.0)
+    damping_grid(ax)
+    ax.legend(fontsize=8, framealpha=0.9)
     return fig
 
 

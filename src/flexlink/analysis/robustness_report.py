@@ -17,12 +17,52 @@ from matplotlib.figure import Figure
 from flexlink.analysis.loops import damping
 from flexlink.analysis.robustness import RobustnessStudy, cases_by_modes
 
+MARKERS = ("o", "s", "^", "D", "v", "P", "X")
+LINESTYLES = ("-", "--", "-.", ":")
 
-def _mu_axis(ax) -> None:
+
+def _mu_axis(ax, mus: np.ndarray) -> None:
     ax.set_xscale("symlog", linthresh=0.01)
-    ax.set_xlim(left=0.0)
-    ax.set_xlabel("tip payload ratio m / (rho L)")
+    ax.set_xlim(-0.002, 1.4 * max(float(np.max(mus)), 0.02))  # room for the markers at 0 and at the largest payload
+    ax.set_xlabel("tip payload ratio m / (rho L) [-]")
     ax.grid(True, which="both", alpha=0.3)
+
+
+def _dodge(mu: np.ndarray, k: int, count: int) -> np.ndarray:
+    """Payloads shifted a little per mode count, so that curves with equal values stay visible side by side."""
+    step = (k - (count - 1) / 2.0) * 0.07
+    return np.where(mu > 0.01, mu * (1.0 + step), mu + 0.01 * step)
+
+
+def _mode_style(k: int) -> dict[str, object]:
+    return {"color": f"C{k}", "marker": MARKERS[k % len(MARKERS)], "ls": LINESTYLES[k % len(LINESTYLES)]}
+
+
+def _note_coinciding(ax, series: dict[int, tuple[np.ndarray, np.ndarray]]) -> None:
+    """Say in the axes which mode counts give the same curve (they are drawn shifted sideways)."""
+    ns = sorted(series)
+    for first in range(len(ns) - 1):
+        group = ns[first:]
+        vals = np.array([series[n][1] for n in group], dtype=float)
+        if vals.shape[0] < 2 or not np.all(np.isfinite(vals)):
+            continue
+        scale = np.maximum(np.max(np.abs(vals), axis=0), 1e-300)
+        spread = float(np.max((np.max(vals, axis=0) - np.min(vals, axis=0)) / scale))
+        if spread < 0.02:
+            text = f"{group[0]}-{group[-1]} modes agree within {100 * spread:.2g} %\n(points shifted sideways)"
+            ax.text(0.02, 0.04, text, transform=ax.transAxes, fontsize=7, color="0.3", va="bottom")
+            return
+
+
+def _pad_symlog(ax, values: np.ndarray, linthresh: float) -> None:
+    """y limits of a symlog damping axis that hold every value with a margin (no clipping)."""
+    v = values[np.isfinite(values)]
+    if not v.size:
+        return
+    hi, lo = float(np.max(v)), float(np.min(v))
+    top = hi * 2.0 if hi > linthresh else hi + linthresh
+    bottom = lo * 2.0 if lo < -linthresh else min(lo - linthresh, -linthresh)
+    ax.set_ylim(bottom, top)
 
 
 def poles_figure(study: RobustnessStudy) -> Figure:
@@ -36,17 +76,22 @@ def poles_figure(study: RobustnessStudy) -> Figure:
         (axes[0, 0], "stage1_poles", f"Stage 1 (Fig. 3), {n_max}-mode truth rig"),
         (axes[0, 1], "stage2_poles", f"Stage 2 (Fig. 4, braked), {n_max}-mode truth rig"),
     ):
+        shown: list[np.ndarray] = []
         for c in study.cases:
             if c["n_modes"] != n_max:
                 continue
             p = np.array([complex(re, im) for re, im in c[key]])
             p = p[np.abs(p.imag) > 1e-6]
-            ax.scatter(np.abs(p), damping(p), s=14, color=cmap(norm(c["tip_mass_ratio"])), edgecolor="none")
-        ax.axhline(0.0, color="red", lw=1)
+            z = damping(p)
+            shown.append(z)
+            ax.scatter(np.abs(p), z, s=14, color=cmap(norm(c["tip_mass_ratio"])), edgecolor="none")
+        ax.axhline(0.0, color="red", lw=1, ls="--", label="stability limit (damping 0)")
         ax.set_xscale("log")
         ax.set_yscale("symlog", linthresh=0.01)
+        _pad_symlog(ax, np.concatenate(shown) if shown else np.array([]), 0.01)
+        ax.legend(fontsize=8, loc="lower left")
         ax.set_xlabel("|pole| [rad/s]")
-        ax.set_ylabel("damping ratio (< 0: unstable)")
+        ax.set_ylabel("damping ratio [-] (< 0: unstable)")
         ax.set_title(title)
         ax.grid(True, which="both", alpha=0.3)
     sm = plt.cm.ScalarMappable(norm=norm, cmap=cmap)
@@ -57,13 +102,21 @@ def poles_figure(study: RobustnessStudy) -> Figure:
     ):
         series = cases_by_modes(study, key)
         for k, (n, (mu, val)) in enumerate(series.items()):
-            ax.plot(mu, val, "o-", ms=9 - 6 * k / max(len(series) - 1, 1), label=f"{n} modes")
-        ax.axhline(0.0, color="red", lw=1)
+            ax.plot(_dodge(mu, k, len(series)), val, ms=6, mfc="none", lw=1.1, label=f"{n} modes", **_mode_style(k))
+        ax.axhline(0.0, color="red", lw=1, ls="--", label="stability limit (damping 0)")
         ax.axvline(study.nominal_tip_mass_ratio, color="gray", ls=":", label="nominal payload")
-        _mu_axis(ax)
+        _mu_axis(ax, mus)
+        _note_coinciding(ax, series)
+        values = np.concatenate([v for _, v in series.values()])
         if key == "stage2_min_damping":
             ax.set_yscale("symlog", linthresh=1e-3)
-        ax.set_ylabel("min damping ratio (< 0: unstable)")
+            _pad_symlog(ax, values, 1e-3)
+        else:
+            v = values[np.isfinite(values)]
+            if v.size:
+                span = max(float(np.max(v)) - min(float(np.min(v)), 0.0), 1e-6)
+                ax.set_ylim(min(float(np.min(v)), 0.0) - 0.08 * span, float(np.max(v)) + 0.08 * span)
+        ax.set_ylabel("min damping ratio [-] (< 0: unstable)")
         ax.set_title(title)
         ax.legend(fontsize=8)
     return fig
@@ -78,20 +131,38 @@ def settling_figure(study: RobustnessStudy) -> Figure:
         (axes[1, 0], "final_error_rad", "|final tip error| [rad]", "log"),
         (axes[1, 1], "residual_v_tip_m_s", "residual |v_tip| over the last 1 s [m/s]", "log"),
     )
+    mus = np.array(study.grid.tip_mass_ratios)
     for ax, key, label, yscale in panels:
-        for k, (n, (mu, val)) in enumerate(cases_by_modes(study, key).items()):
-            color = f"C{k}"
-            ax.plot(mu, np.abs(val) if yscale == "log" else val, "o-", color=color, label=f"{n} modes")
+        series = cases_by_modes(study, key)
+        for k, (n, (mu, val)) in enumerate(series.items()):
+            style = _mode_style(k)
+            x = _dodge(mu, k, len(series))
+            if key == "settling_time_s":
+                style["ls"] = "-"
+            ax.plot(x, np.abs(val) if yscale == "log" else val, ms=6, mfc="none", lw=1.1, label=f"{n} modes", **style)
             if key == "settling_time_s":
                 mu5, val5 = cases_by_modes(study, "settling_time_5mrad_s")[n]
-                ax.plot(mu5, val5, "s--", color=color, alpha=0.6)
+                ax.plot(
+                    _dodge(mu5, k, len(series)),
+                    val5,
+                    color=style["color"],
+                    marker=style["marker"],
+                    ls="--",
+                    ms=4,
+                    alpha=0.6,
+                )
+        _note_coinciding(ax, series)
+        if key == "settling_time_s":
+            ax.plot([], [], color="0.3", ls="-", label="1 mrad band (solid)")
+            ax.plot([], [], color="0.3", ls="--", alpha=0.6, label="5 mrad band (dashed)")
         if key == "final_error_rad":
-            ax.axhline(1e-3, color="red", lw=1, label="1 mrad settling band")
-        ax.axvline(study.nominal_tip_mass_ratio, color="gray", ls=":")
-        _mu_axis(ax)
+            ax.axhline(1e-3, color="red", lw=1, ls="--", label="1 mrad settling band")
+        ax.axvline(study.nominal_tip_mass_ratio, color="gray", ls=":", label="nominal payload")
+        _mu_axis(ax, mus)
         ax.set_yscale(yscale)
         ax.set_ylabel(label)
-        ax.legend(fontsize=8)
+        ax.margins(y=0.08)
+        ax.legend(fontsize=7, ncols=2)
     fig.suptitle(
         f"{study.grid.reference_rad} rad move on the truth rig, paper controllers fixed (missing points: never settled)"
     )

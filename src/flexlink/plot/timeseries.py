@@ -76,21 +76,24 @@ def run_figure(plt, main: Trace, title: str, done_v_tip_m_s: float | None = None
     fig, axes = plt.subplots(
         n_panels, 1, figsize=(9, 2.0 * n_panels + 1), sharex=True, layout="constrained", height_ratios=ratios
     )
-    traces = [(overlay, {"lw": 0.9, "ls": "--", "alpha": 0.9}, " (" + overlay.name + ")")] if overlay else []
-    traces.append((main, {"lw": 1.0}, f" ({main.name})" if overlay else ""))
+    traces = [(main, {"lw": 1.0}, f" ({main.name})" if overlay else "")]
+    if overlay is not None:  # drawn on top, thin and dashed, so that it shows even where the two agree
+        traces.append((overlay, {"lw": 0.8, "ls": "--", "zorder": 3}, " (" + overlay.name + ")"))
     colours = {"theta_m": "tab:blue", "theta_t": "tab:orange", "V_m": "tab:blue", "V_p": "tab:green", "v": "tab:red"}
     ax_ang, ax_vm, ax_vp, ax_v, ax_st = axes[:5]
     ax_ang.plot(main.t_s, main.reference_rad, color="k", ls=":", lw=1.0, label="set-point")
     for tr, style, suffix in traces:
         sim = tr is overlay
-        ax_ang.plot(tr.t_s, tr.theta_m_rad, color=colours["theta_m"], label="theta_m (motor)" + suffix, **style)
+        ax_ang.plot(
+            tr.t_s, tr.theta_m_rad, color="k" if sim else colours["theta_m"], label="theta_m (motor)" + suffix, **style
+        )
         if tr.theta_t_rad is not None:
             ax_ang.plot(tr.t_s, tr.theta_t_rad, color=colours["theta_t"], label="theta_t (tip)" + suffix, **style)
-        ax_vm.plot(tr.t_s, tr.V_m_V, color="0.5" if sim else colours["V_m"], label="V_m" + suffix, **style)
-        ax_vp.plot(tr.t_s, tr.V_p_V, color="0.5" if sim else colours["V_p"], label="V_p" + suffix, **style)
+        ax_vm.plot(tr.t_s, tr.V_m_V, color="k" if sim else colours["V_m"], label="V_m" + suffix, **style)
+        ax_vp.plot(tr.t_s, tr.V_p_V, color="k" if sim else colours["V_p"], label="V_p" + suffix, **style)
         v_label = "|v_tip| (gaps: not valid)" + suffix
-        ax_v.semilogy(tr.t_s, _masked_abs(tr), color="0.5" if sim else colours["v"], label=v_label, **style)
-        ax_st.step(tr.t_s, tr.stage, where="post", color="0.5" if sim else "k", label="stage" + suffix, **style)
+        ax_v.semilogy(tr.t_s, _masked_abs(tr), color="k" if sim else colours["v"], label=v_label, **style)
+        ax_st.step(tr.t_s, tr.stage, where="post", color="k" if sim else "tab:blue", label="stage" + suffix, **style)
     ax_ang.set_ylabel("angle [rad]")
     ax_vm.set_ylabel("motor V_m [V]")
     ax_vp.set_ylabel("PEA V_p [V]")
@@ -128,8 +131,8 @@ def run_figure(plt, main: Trace, title: str, done_v_tip_m_s: float | None = None
     for ax in axes:
         for k, ts in enumerate(switch):
             ax.axvline(ts, color="tab:brown", ls="-.", lw=0.9, label="switch to stage 2 (brake)" if k == 0 else None)
-        ax.grid(alpha=0.3, which="both")
-        ax.legend(fontsize=7, loc="upper right", ncols=2)
+        ax.grid(alpha=0.3, which="major")
+        ax.legend(fontsize=7, loc="lower right" if ax is ax_ang else "upper right", ncols=2)
     axes[-1].set_xlabel("time [s]")
     fig.suptitle(title)
     return fig
