@@ -107,6 +107,8 @@ def run_figure(plt, main: Trace, title: str, done_v_tip_m_s: float | None = None
         lo = min(lo, done_v_tip_m_s)
         hi = max(hi, done_v_tip_m_s)
     ax_v.set_ylim(max(lo / 3.0, 1e-12), hi * 3.0)
+    if not finite.size:
+        ax_v.text(0.02, 0.5, "no valid v_tip sample (tip never in the vibrometer's view)", transform=ax_v.transAxes)
     ax_st.set_yticks([int(s) for s in STAGE_TICKS], [s.name for s in STAGE_TICKS])
     ax_st.set_ylim(0.5, max(STAGE_TICKS) + 0.5)
     ax_st.set_ylabel("supervisor stage")
