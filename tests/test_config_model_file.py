@@ -161,7 +161,10 @@ def test_physical_parameter_files_are_models_too(tmp_path):
     np.testing.assert_allclose([m.coupling_gain for m in ident.modes], pm.coupling_residue, rtol=1e-12)
     np.testing.assert_allclose([m.piezo_gain for m in ident.modes], pm.piezo_residue, rtol=1e-12)
     np.testing.assert_allclose(ident.omega_rad_s, pm.modes.omega_rad_s, rtol=1e-12)
-    assert ident.motor_gain == pytest.approx(2.0 / 0.05) and ident.motor_pole == pytest.approx(0.21 / 0.05)
+    # the motor accelerates the hub plus the residual inertia of the modes left out: with the three modes'
+    # sum gamma_i^2 the hub carries J0 + I_beam in total, I_beam = rho L^3 / 3 + m L^2
+    J = 0.05 + params.rho_kg_per_m * 1.2**3 / 3 + 0.04 * 1.2**2 - float(np.sum(pm.modes.gamma**2))
+    assert ident.motor_gain == pytest.approx(2.0 / J) and ident.motor_pole == pytest.approx(0.21 / J)
     plant = plant_from_model(ident, extras)
     assert plant is extras.rig and plant.motor.static_friction_N_m is None
     rep = design_controller(ident, plant, name=extras.name, with_switching=False)

@@ -180,7 +180,7 @@ def fig_stage2_kp(report: DesignReport, plt):
     ax2.set_ylabel("min |Re p| [1/s]")
     h1, l1 = ax.get_legend_handles_labels()
     h2, l2 = ax2.get_legend_handles_labels()
-    ax.legend(h1 + h2, l1 + l2, fontsize=7, loc="upper right")
+    ax.legend(h1 + h2, l1 + l2, fontsize=7, loc="lower center", framealpha=0.9)
     ax.set_title("Choice of K_p on the stage-2 root locus")
     ax.grid(alpha=0.3)
     return fig
