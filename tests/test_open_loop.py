@@ -211,3 +211,38 @@ def test_beam_only_parameters():
     assert np.all(physical_modes(p).pea_gain_per_V == 0.0)
     with pytest.raises(ValueError, match="nKm_N_m_per_V is needed"):
         physical_platform(p)
+
+
+def _exact_prescribed_tip_deflection(omega: float, m: float) -> float:
+    """Tip deflection w(L) per unit hub angle for theta_m = sin(omega t), from the closed-form beam solution.
+
+    Absolute deflection ``y = A cos bx + B sin bx + C cosh bx + D sinh bx`` with ``b^4 = rho omega^2 / EI``,
+    ``y(0) = 0``, ``y'(0) = 1`` (the prescribed hub angle), ``EI y''(L) = 0``, ``EI y'''(L) = -m omega^2 y(L)``;
+    the deflection from the hub's line is ``w(L) = y(L) - L``.
+    """
+    b = (RHO * omega**2 / EI) ** 0.25
+    c, s, ch, sh = math.cos(b * L), math.sin(b * L), math.cosh(b * L), math.sinh(b * L)
+    k = m * omega**2 / EI
+    a = np.array(
+        [
+            [1.0, 0.0, 1.0, 0.0],
+            [0.0, b, 0.0, b],
+            [-(b**2) * c, -(b**2) * s, b**2 * ch, b**2 * sh],
+            [b**3 * s + k * c, -(b**3) * c + k * s, b**3 * sh + k * ch, b**3 * ch + k * sh],
+        ]
+    )
+    coef = np.linalg.solve(a, np.array([0.0, 1.0, 0.0, 0.0]))
+    y_tip = coef @ np.array([c, s, ch, sh])
+    return float(y_tip - L)
+
+
+def test_prescribed_hub_angle_response_matches_exact_beam_theory():
+    m = 0.05
+    plant = physical_platform(_driven(0.01, m, zeta=(0.0,), n_modes=6))
+    g = hub_motion_ss(plant)[1, 0]  # w_tip / alpha_m
+    w = plant.link.omega_rad_s
+    for omega in (0.3 * w[0], 0.5 * (w[0] + w[1]), 0.5 * (w[1] + w[2])):
+        model = complex(g(1j * omega)) * -(omega**2)  # theta_m = sin: alpha_m = -omega^2 theta_m
+        exact = _exact_prescribed_tip_deflection(omega, m)
+        assert abs(model.imag) < 1e-12 * abs(model.real)
+        assert model.real == pytest.approx(exact, rel=2e-5)  # six modes: 1e-8 to 3e-6 measured
