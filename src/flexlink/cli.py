@@ -63,6 +63,12 @@ COMMANDS: dict[str, tuple[str, str, str, str]] = {
         "run",
         "design both stages interactively in the browser (local web page)",
     ),
+    "plot": (
+        "flexlink.plot.commands",
+        "add_arguments",
+        "run",
+        "draw a run or experiment log (stages, voltages, log |v_tip|, lateness, faults), optionally against simulation",
+    ),
 }
 
 
