@@ -401,4 +401,4 @@ def _truth_plant(physical: object | None, payload_scale: float, n_modes: int) ->
     from flexlink.model.truth import TruthRig, truth_rig
 
     mu = physical.tip_mass_ratio * payload_scale
-    return truth_rig(TruthRig.ideal(physical=physical, n_modes=int(n_modes), tip_mass_ratio=mu)).plant
+    return truth_rig(TruthRig.ideal(physical=physical.replace(n_modes=int(n_modes)), tip_mass_ratio=mu)).plant
