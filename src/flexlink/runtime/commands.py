@@ -179,10 +179,8 @@ def run_run(args: argparse.Namespace) -> int:
     status = StatusLine() if StatusLine.wanted(args.status) else None
     log = None
     if args.log:
-        try:
-            from flexlink.runtime.log import ExperimentLog
-        except ImportError:
-            raise ValueError("--log needs pyarrow: pip install pyarrow (or flexlink[sweep])") from None
+        from flexlink.runtime.log import ExperimentLog
+
         meta = {
             "flexlink.rig": rig.describe(),
             "flexlink.sample_time_s": repr(ts),

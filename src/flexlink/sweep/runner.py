@@ -128,7 +128,12 @@ class DaskExecutor:
     def run(self, fn: ChunkFunction, chunks: Sequence[Sequence[Case]]) -> Iterator[ChunkOutcome]:
         if not chunks:
             return
-        from distributed import Client, as_completed
+        try:
+            from distributed import Client, as_completed
+        except ImportError:
+            raise ValueError(
+                "--scheduler needs Dask: pip install 'flexlink[dask]' (or leave out --scheduler to use local processes)"
+            ) from None
 
         try:
             client = Client(self.address, timeout=f"{self.timeout_s}s", set_as_default=False)
