@@ -1,47 +1,50 @@
-"""flexlink: two-stage (DC motor + piezoelectric actuator) control of single-link flexible manipulators."""
+"""flexlink: two-stage (DC motor + piezoelectric actuator) control of single-link flexible manipulators.
 
-from flexlink.control.controller import Command, Measurement, TwoStageController
-from flexlink.control.paper import paper_controller, paper_controller_parameters
-from flexlink.control.supervisor import Stage
-from flexlink.model.calibrate import calibrate
-from flexlink.model.identified import IdentifiedLink, IdentifiedMode, paper_identified_link
-from flexlink.model.physical import PhysicalParameters, physical_platform
-from flexlink.model.plant import FlexibleLinkPlant, ModalLink, MotorParameters
-from flexlink.model.platform import paper_platform, plant_from_identified
-from flexlink.sim.result import SimulationResult
-from flexlink.sim.simulator import simulate
+The public names are imported on first use, so that ``flexlink --help`` and
+``import flexlink.cli`` do not pay for python-control, scipy and numba.
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+_EXPORTS = {
+    "Command": "flexlink.control.controller",
+    "Measurement": "flexlink.control.controller",
+    "TwoStageController": "flexlink.control.controller",
+    "paper_controller": "flexlink.control.paper",
+    "paper_controller_parameters": "flexlink.control.paper",
+    "Stage": "flexlink.control.supervisor",
+    "calibrate": "flexlink.model.calibrate",
+    "IdentifiedLink": "flexlink.model.identified",
+    "IdentifiedMode": "flexlink.model.identified",
+    "paper_identified_link": "flexlink.model.identified",
+    "PhysicalParameters": "flexlink.model.physical",
+    "physical_platform": "flexlink.model.physical",
+    "FlexibleLinkPlant": "flexlink.model.plant",
+    "ModalLink": "flexlink.model.plant",
+    "MotorParameters": "flexlink.model.plant",
+    "paper_platform": "flexlink.model.platform",
+    "plant_from_identified": "flexlink.model.platform",
+    "SimulationResult": "flexlink.sim.result",
+    "simulate": "flexlink.sim.simulator",
+    "simulate_batch": "flexlink.sim.batch",
+    "simulate_compiled": "flexlink.sim.batch",
+    "BatchResult": "flexlink.sim.batch",
+}
 
 
-def __getattr__(name: str) -> object:
-    """The compiled simulator loads numba on first use only."""
-    if name in ("simulate_batch", "simulate_compiled", "BatchResult"):
-        from flexlink.sim import batch
+def __getattr__(name: str) -> Any:
+    if name not in _EXPORTS:
+        raise AttributeError(f"module 'flexlink' has no attribute {name!r}")
+    value = getattr(importlib.import_module(_EXPORTS[name]), name)
+    globals()[name] = value
+    return value
 
-        return getattr(batch, name)
-    raise AttributeError(f"module 'flexlink' has no attribute {name!r}")
+
+def __dir__() -> list[str]:
+    return sorted([*globals(), *_EXPORTS])
 
 
-__all__ = [
-    "BatchResult",
-    "Command",
-    "FlexibleLinkPlant",
-    "IdentifiedLink",
-    "IdentifiedMode",
-    "Measurement",
-    "ModalLink",
-    "MotorParameters",
-    "PhysicalParameters",
-    "SimulationResult",
-    "Stage",
-    "TwoStageController",
-    "calibrate",
-    "paper_controller",
-    "paper_controller_parameters",
-    "paper_identified_link",
-    "paper_platform",
-    "physical_platform",
-    "plant_from_identified",
-    "simulate",
-    "simulate_batch",
-    "simulate_compiled",
-]
+__all__ = sorted(_EXPORTS)

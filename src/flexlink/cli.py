@@ -8,6 +8,7 @@ import os
 import sys
 import time
 import tomllib
+import warnings
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
@@ -85,35 +86,83 @@ def run_reproduce(args: argparse.Namespace) -> int:
     return 0
 
 
-def build_parser() -> tuple[argparse.ArgumentParser, dict[str, Callable[[argparse.Namespace], int]]]:
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("flexlink")
+    except PackageNotFoundError:  # running from a source tree that is not installed
+        return "unknown"
+
+
+def _selected_command(argv: Sequence[str]) -> str | None:
+    """The subcommand named on the command line (the first word that is not an option)."""
+    for word in argv:
+        if not word.startswith("-"):
+            return word if word in COMMANDS else None
+    return None
+
+
+def build_parser(
+    argv: Sequence[str] | None = None,
+) -> tuple[argparse.ArgumentParser, dict[str, Callable[[argparse.Namespace], int]]]:
+    """The parser; only the module of the subcommand named in ``argv`` is imported.
+
+    Every subcommand is listed (with its help line) without importing its module, so
+    ``flexlink --help`` stays fast; ``argv=None`` imports every module (all arguments).
+    """
     parser = argparse.ArgumentParser(
         prog="flexlink",
         description="Two-stage (DC motor + piezoelectric actuator) control of single-link flexible manipulators.",
     )
+    parser.add_argument("--version", action="version", version=f"flexlink {_version()}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    selected = _selected_command(argv) if argv is not None else None
     runners: dict[str, Callable[[argparse.Namespace], int]] = {}
     for name, (module_name, add_name, run_name, help_text) in COMMANDS.items():
+        p = sub.add_parser(name, help=help_text, description=help_text)
+        if argv is not None and name != selected:
+            continue
         try:
             module = importlib.import_module(module_name)
         except ModuleNotFoundError as exc:
             if not exc.name or not exc.name.startswith("flexlink"):
                 raise
             continue
-        p = sub.add_parser(name, help=help_text, description=help_text)
         getattr(module, add_name)(p)
         runners[name] = getattr(module, run_name)
     return parser, runners
 
 
+def _one_line_warning(command: str) -> Callable[..., None]:
+    """``warnings.showwarning`` for the CLI: flexlink's own warnings as one line, no source line."""
+    from flexlink.validation import FlexlinkWarning
+
+    default = warnings.showwarning
+
+    def show(message, category, filename, lineno, file=None, line=None) -> None:
+        if issubclass(category, FlexlinkWarning):
+            print(f"flexlink {command}: warning: {message}", file=sys.stderr)
+        else:
+            default(message, category, filename, lineno, file, line)
+
+    return show
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run one subcommand; user errors print one line (``FLEXLINK_DEBUG=1`` shows the traceback)."""
-    parser, runners = build_parser()
+    from flexlink.config.setpoints import join_option_values
+
+    argv = join_option_values(sys.argv[1:] if argv is None else argv)
+    parser, runners = build_parser(argv)
     args = parser.parse_args(argv)
     if args.command is None:
         parser.print_help()
         return 2
     try:
-        return int(runners[args.command](args) or 0)
+        with warnings.catch_warnings():
+            warnings.showwarning = _one_line_warning(args.command)
+            return int(runners[args.command](args) or 0)
     except KeyboardInterrupt:
         print("flexlink: interrupted", file=sys.stderr)
         return 130

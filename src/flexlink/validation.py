@@ -5,6 +5,10 @@ from __future__ import annotations
 import math
 
 
+class FlexlinkWarning(UserWarning):
+    """Input that is accepted but probably wrong; the CLI prints it as one line."""
+
+
 def _unit(unit: str) -> str:
     return f" ({unit})" if unit else ""
 

@@ -24,6 +24,11 @@ Layout::
     [switching]        N, mu, rule, position_tol_rad, hold_s, brake_s, done_v_tip_m_s,
                        done_hold_s, stage2_timeout_s
     [discrete.outer], [discrete.c1], [discrete.c2], [[discrete.filter]]:  b0, b1, b2, a1, a2
+    [model]            name, fingerprint (optional: the model it was designed for,
+                       ``flexlink.config.fingerprint``)
+
+A model file (``[motor]`` and ``[[mode]]`` tables) passed where a controller file is
+expected is recognised and named as such.
 """
 
 from __future__ import annotations
@@ -32,6 +37,7 @@ import math
 from dataclasses import fields
 from pathlib import Path
 
+from flexlink.config.fingerprint import ModelTag
 from flexlink.config.toml_io import TableReader, TomlWriter, read_toml
 from flexlink.control.blocks import SecondOrderSection
 from flexlink.control.parameters import (
@@ -60,6 +66,7 @@ _TOP_KEYS = (
     "piezo",
     "switching",
     "discrete",
+    "model",
 )
 _DISCRETE_TOL = 1e-9
 
@@ -73,8 +80,8 @@ def discrete_blocks(params: ControllerParameters) -> dict[str, SecondOrderSectio
     return {"outer": s1.outer, "c1": s1.c1, "c2": s1.c2, "filters": s2.filters}
 
 
-def controller_text(params: ControllerParameters, header: str = "") -> str:
-    """The ``controller.toml`` text of ``params`` (module docstring)."""
+def controller_text(params: ControllerParameters, header: str = "", model: ModelTag | None = None) -> str:
+    """The ``controller.toml`` text of ``params`` (module docstring); ``model``: what it was designed for."""
     w = TomlWriter()
     w.comment("flexlink controller file: two-stage control of a single-link flexible manipulator")
     if header:
@@ -86,6 +93,10 @@ def controller_text(params: ControllerParameters, header: str = "") -> str:
     w.value("decoupling_V_per_N_m", params.decoupling_V_per_N_m, "1/(n K_m), eq. (12)")
     w.value("V_m_max", params.V_m_max)
     w.value("V_p_max", params.V_p_max)
+    if model is not None:
+        w.table("model", "the model this controller was designed for")
+        w.value("name", model.name)
+        w.value("fingerprint", model.fingerprint, "of the model's parameters (flexlink.config.fingerprint)")
     w.table("servo", "eq. (15): C1 = (a2 s^2 + a1 s + a0)/(s^2 + g s), C2 = (b1 s + b0)/(s + g)")
     for key in _SERVO_KEYS:
         w.value(key, getattr(params.servo, key))
@@ -119,9 +130,11 @@ def controller_text(params: ControllerParameters, header: str = "") -> str:
     return w.text()
 
 
-def save_controller_parameters(params: ControllerParameters, path: str | Path, header: str = "") -> None:
+def save_controller_parameters(
+    params: ControllerParameters, path: str | Path, header: str = "", model: ModelTag | None = None
+) -> None:
     """Write ``controller.toml``; ``load_controller_parameters`` gives ``params`` back exactly."""
-    Path(path).write_text(controller_text(params, header))
+    Path(path).write_text(controller_text(params, header, model))
 
 
 def _checked(reader: TableReader, build, what: str):
@@ -176,9 +189,28 @@ def _check_discrete(reader: TableReader | None, params: ControllerParameters) ->
                 )
 
 
+def _controller_root(path: str | Path) -> TableReader:
+    label, root = read_toml(path)
+    if root.has("motor") or root.has("mode") or root.has("link"):
+        raise ValueError(
+            f"{label}: this is a model file (it has [motor]/[[mode]] or [link] tables), not a controller file; "
+            f"pass it as --model, or design a controller with `flexlink design --model {path}`"
+        )
+    return root
+
+
+def load_controller_model(path: str | Path) -> ModelTag | None:
+    """The ``[model]`` table of ``controller.toml`` (``None`` for files that predate it)."""
+    table = _controller_root(path).sub_table("model", required=False)
+    if table is None:
+        return None
+    table.check_keys(("name", "fingerprint"))
+    return ModelTag(table.string("name"), table.string("fingerprint"))
+
+
 def load_controller_parameters(path: str | Path) -> ControllerParameters:
     """Read ``controller.toml``; errors name the file, the key and what is wrong."""
-    _, root = read_toml(path)
+    root = _controller_root(path)
     root.check_keys(_TOP_KEYS)
     fmt = root.string("format", required=False, default=FORMAT)
     if fmt != FORMAT:

@@ -14,6 +14,7 @@ Format (``src/flexlink/data/paper.toml`` is the paper's platform)::
     [limits]                             # optional: drive limits
     V_m_max = 10.0                       # motor voltage [V]
     V_p_max = 100.0                      # PEA voltage [V]
+    theta_max_rad = 3.141592653589793    # largest |set-point| accepted by --setpoints [rad]
     [physical]                           # optional: what the identified TFs do not fix
     J0_kg_m2 = 0.1                       # hub inertia (scales friction's effect)
     coulomb_friction_N_m = 0.02
@@ -24,22 +25,27 @@ Format (``src/flexlink/data/paper.toml`` is the paper's platform)::
     [design]                             # optional: DesignSpec fields for `flexlink design`
 
 Every section but ``[motor]`` and ``[[mode]]`` is optional; unknown keys are errors (a
-typo would otherwise be ignored).
+typo would otherwise be ignored). Numbers that parse but look wrong (frequencies in Hz,
+``w`` for ``w^2``, ...) give a ``FlexlinkWarning`` (``flexlink.config.model_checks``).
 """
 
 from __future__ import annotations
 
 import tomllib
+import warnings
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 
 import numpy as np
 
+from flexlink.config.model_checks import model_warnings
+from flexlink.config.setpoints import DEFAULT_THETA_MAX_RAD
 from flexlink.config.toml_io import TableReader, TomlWriter, read_toml
 from flexlink.design.spec import DesignSpec
 from flexlink.model.identified import IdentifiedLink, IdentifiedMode
 from flexlink.model.plant import FlexibleLinkPlant, MotorParameters
 from flexlink.model.platform import plant_from_identified
+from flexlink.validation import FlexlinkWarning
 
 _DEN_WHAT = "[1, 2 z w, w^2]"
 _MODE_KEYS = ("coupling_gain", "coupling_den", "piezo_gain", "piezo_den")
@@ -47,10 +53,11 @@ _MODE_KEYS = ("coupling_gain", "coupling_den", "piezo_gain", "piezo_den")
 
 @dataclass(frozen=True)
 class Limits:
-    """``[limits]``: drive saturation levels [V]."""
+    """``[limits]``: drive saturation levels [V] and the range of set-points [rad]."""
 
     V_m_max: float = 10.0
     V_p_max: float = 100.0
+    theta_max_rad: float = DEFAULT_THETA_MAX_RAD
 
 
 @dataclass(frozen=True)
@@ -149,7 +156,11 @@ def load_model(path: str | Path) -> tuple[IdentifiedLink, ModelExtras]:
         ident = IdentifiedLink(motor_gain=gain, motor_pole=pole, modes=tuple(modes))
     except ValueError as exc:
         raise ValueError(f"{label}: {exc}") from None
-    limits = Limits(**_optional_fields(root.sub_table("limits", required=False), Limits, ("V_m_max", "V_p_max")))
+    limits = Limits(
+        **_optional_fields(
+            root.sub_table("limits", required=False), Limits, ("V_m_max", "V_p_max", "theta_max_rad")
+        )
+    )
     phys_reader = root.sub_table("physical", required=False)
     physical = RigData(
         **_optional_fields(
@@ -177,7 +188,14 @@ def load_model(path: str | Path) -> tuple[IdentifiedLink, ModelExtras]:
         plant_from_model(ident, extras)
     except ValueError as exc:
         raise ValueError(f"{label}: {exc}") from None
+    for message in model_warnings(label, ident, extras):
+        warnings.warn(message, FlexlinkWarning, stacklevel=2)
     return ident, extras
+
+
+def setpoint_range(extras: ModelExtras) -> tuple[float, str]:
+    """Largest ``|set-point|`` of a model and where it comes from (for ``--setpoints`` messages)."""
+    return extras.limits.theta_max_rad, f"the set-point range of model {extras.name!r} ([limits] theta_max_rad)"
 
 
 def motor_from_model(ident: IdentifiedLink, extras: ModelExtras) -> MotorParameters:
@@ -297,7 +315,9 @@ def load_physical_model(path: str | Path) -> tuple[IdentifiedLink, ModelExtras]:
         vibrometer_window_rad=plant.vibrometer_window_rad,
         tip_participation=tuple(float(v) for v in lnk.phi_tip_m * lnk.gamma / lnk.length_m),
     )
-    extras = ModelExtras(name=path.stem, limits=Limits(mot.V_m_max, plant.V_p_max), physical=physical, rig=plant)
+    extras = ModelExtras(
+        name=path.stem, limits=Limits(mot.V_m_max, plant.V_p_max), physical=physical, rig=plant
+    )
     return ident, extras
 
 
@@ -305,7 +325,7 @@ def _is_physical_file(path: Path) -> bool:
     try:
         with path.open("rb") as fh:
             return "link" in tomllib.load(fh)
-    except (OSError, tomllib.TOMLDecodeError):
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
         return False
 
 

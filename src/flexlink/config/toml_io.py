@@ -147,9 +147,16 @@ def read_toml(path: str | Path) -> tuple[str, TableReader]:
         raise ValueError(f"{path}: no such file") from None
     except IsADirectoryError:
         raise ValueError(f"{path}: is a directory, expected a .toml file") from None
+    except UnicodeDecodeError as exc:
+        raise ValueError(not_text_message(path, exc)) from None
     except tomllib.TOMLDecodeError as exc:
         raise ValueError(f"{label}: not valid TOML: {exc}") from None
     return label, TableReader(label, "", data)
+
+
+def not_text_message(path: str | Path, exc: UnicodeDecodeError) -> str:
+    """One line for a binary (or non-UTF-8) file where a TOML text file is expected."""
+    return f"{path}: not a text file (byte {exc.start} is not UTF-8); expected a TOML file, check the path"
 
 
 # ----------------------------------------------------------------------------- writer

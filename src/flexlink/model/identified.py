@@ -51,10 +51,15 @@ class IdentifiedMode:
 
     def __post_init__(self) -> None:
         owner = "mode"
-        object.__setattr__(self, "coupling_den", _check_denominator(owner, "coupling_den", self.coupling_den))
-        object.__setattr__(self, "piezo_den", _check_denominator(owner, "piezo_den", self.piezo_den))
         for name in ("coupling_gain", "piezo_gain"):
             object.__setattr__(self, name, finite(f"{owner}.{name}", getattr(self, name)))
+        # a den written as [a, b, c] is stored as [1, b/a, c/a]: the gain is divided by a too,
+        # so the stored term is the transfer function the user wrote
+        for gain_name, den_name in (("coupling_gain", "coupling_den"), ("piezo_gain", "piezo_den")):
+            den = getattr(self, den_name)
+            normalised = _check_denominator(owner, den_name, den)
+            object.__setattr__(self, den_name, normalised)
+            object.__setattr__(self, gain_name, getattr(self, gain_name) / float(den[0]))
         if self.coupling_gain <= 0:
             raise ValueError(
                 f"{owner}.coupling_gain must be positive (k_i = w_i^2 gamma_i^2 > 0 for a passive link), "

@@ -132,6 +132,8 @@ def load_physical_parameters(path: str | Path) -> PhysicalParameters:
         data = tomllib.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError as exc:
         raise ValueError(f"physical-parameter file {path} does not exist") from exc
+    except UnicodeDecodeError as exc:
+        raise ValueError(f"{path}: not a text file (byte {exc.start} is not UTF-8); expected a TOML file") from None
     except tomllib.TOMLDecodeError as exc:
         raise ValueError(f"{path}: not valid TOML ({exc})") from exc
     return parameters_from_mapping(data, str(path))

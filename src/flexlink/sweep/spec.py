@@ -29,6 +29,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from flexlink.config.toml_io import not_text_message
 from flexlink.sweep.base import SweepBase, load_base
 from flexlink.sweep.parameters import (
     ALWAYS_COLUMNS,
@@ -149,6 +150,8 @@ def load_spec(path: str | Path) -> SweepSpec:
         text = path.read_text(encoding="utf-8")
     except OSError as exc:
         raise SpecError(f"{path}: cannot read the sweep spec ({exc.strerror})") from exc
+    except UnicodeDecodeError as exc:
+        raise SpecError(not_text_message(path, exc)) from None
     return parse_spec(text, source=str(path), default_name=path.stem, base_dir=path.parent)
 
 
@@ -220,6 +223,12 @@ class _Parser:
             raise self.fail("random.draws", "given but [random.<group>] holds no distribution to draw")
         draws = 1 if draws_raw is None else self.integer(draws_raw, "random.draws", minimum=1)
 
+        if not (fixed or grid or rand):
+            raise self.fail(
+                "grid",
+                "the spec sets no parameter, so there is nothing to sweep; add a [grid] table of value lists "
+                "or a [random] table of distributions (docs/sweeps.md)",
+            )
         seen: dict[str, str] = {k: f"[{k.split('.', 1)[0]}]" for k in fixed}
         for kind, names in (("grid", [k for k, _ in grid]), ("random", [k for k, _ in rand])):
             for k in names:
