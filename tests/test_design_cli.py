@@ -16,7 +16,6 @@ from flexlink.control.controller import TwoStageController
 from flexlink.design.commands import (
     add_design_arguments,
     add_simulate_arguments,
-    parse_setpoints,
     run_design,
     run_simulate,
 )
@@ -106,11 +105,8 @@ def test_user_errors(tmp_path):
         run_design(design_args("--model", str(bad), "--out", str(tmp_path)))
     with pytest.raises(DesignError, match="sample time too long"):
         run_design(design_args("--model", "paper", "--out", str(tmp_path), "--sample-time", "0.002"))
-    with pytest.raises(ValueError, match="outer_Kc and outer_lambda"):
+    with pytest.raises(ValueError, match="--outer-kc .* and outer_lambda"):
         run_design(design_args("--model", "paper", "--out", str(tmp_path), "--outer-kc", "0.84"))
-    with pytest.raises(ValueError, match="TIME_S:ANGLE_RAD"):
-        parse_setpoints("0:0.5,6")
-    assert parse_setpoints("0:0.5, 6:-0.2") == [(0.0, 0.5), (6.0, -0.2)]
 
 
 def test_command_line_speed_option_replaces_the_files():

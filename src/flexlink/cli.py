@@ -69,6 +69,9 @@ def run_reproduce(args: argparse.Namespace) -> int:
     from flexlink.analysis.report import write_report
     from flexlink.analysis.reproduce import reproduce_paper
 
+    from flexlink.config.paths import check_output_dir
+
+    check_output_dir(args.out)
     start = time.perf_counter()
     print("flexlink reproduce: computing loops, root loci and the 0.5 rad step ...", flush=True)
     result = reproduce_paper()

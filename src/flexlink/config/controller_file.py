@@ -254,3 +254,25 @@ def load_controller_parameters(path: str | Path) -> ControllerParameters:
     params = _checked(root, lambda: ControllerParameters(**values), "invalid controller")
     _check_discrete(root.sub_table("discrete", required=False), params)
     return params
+
+
+def warn_if_other_model(path: str | Path, model: str | Path, strict: bool = False) -> ControllerParameters:
+    """Load ``path``; warn (``FlexlinkWarning``) or, if ``strict``, refuse when it was designed for another model.
+
+    ``model`` is a built-in model name or a model file (``resolve_model``). The one
+    check shared by ``simulate``, ``run`` and ``export-c``.
+    """
+    import warnings
+
+    from flexlink.config.fingerprint import check_controller_model
+    from flexlink.config.model_file import resolve_model
+    from flexlink.validation import FlexlinkWarning
+
+    params = load_controller_parameters(path)
+    ident, extras = resolve_model(model)
+    message = check_controller_model(
+        f"--controller {path}", load_controller_model(path), ident, extras, strict, str(model)
+    )
+    if message:
+        warnings.warn(message, FlexlinkWarning, stacklevel=2)
+    return params

@@ -52,11 +52,12 @@ def check_controller_model(
     ident: IdentifiedLink,
     extras: ModelExtras,
     strict: bool = False,
+    model_arg: str | None = None,
 ) -> str | None:
     """``None`` if the controller was designed for this model, else a warning to print.
 
     With ``strict`` a mismatch (or a controller that records no model) raises
-    ``ValueError`` instead.
+    ``ValueError`` instead. ``model_arg``: how the user named the model (for the advice).
     """
     actual = model_tag(ident, extras)
     if recorded is not None and recorded.fingerprint == actual.fingerprint:
@@ -69,7 +70,7 @@ def check_controller_model(
             f"{controller_label} was designed for model {recorded.name!r} (fingerprint {recorded.fingerprint}), "
             f"not for model {actual.name!r} (fingerprint {actual.fingerprint}){same_name}"
         )
-    advice = f"design one for this model with `flexlink design --model {actual.name}`"
+    advice = f"design one for this model with `flexlink design --model {model_arg or actual.name}`"
     if strict:
         raise ValueError(f"{problem}; {advice}, or leave out --strict to run it anyway")
     return f"{problem}; its performance on this model is unknown: {advice} (--strict refuses)"

@@ -142,6 +142,19 @@ def _design_spec(reader: TableReader | None) -> DesignSpec:
         raise reader.error(key, msg.removeprefix(f"design.{key} ") if key else msg) from None
 
 
+MAX_MOTOR_GAIN = 1e6
+"""Largest eq. (21) gain ``n K_m / J0`` accepted [rad/s^2 per V] (the paper's: 39.26)."""
+
+
+def _check_motor_scale(motor: TableReader, gain: float) -> None:
+    if gain > MAX_MOTOR_GAIN:
+        raise motor.error(
+            "gain",
+            f"{gain:g} rad/s^2 per V is implausible (1 V would spin the motor up by {gain:.3g} rad/s^2; "
+            f"the paper's rig has 39.26): eq. (21)'s gain is n K_m / J0, keep it below {MAX_MOTOR_GAIN:g}",
+        )
+
+
 def load_model(path: str | Path) -> tuple[IdentifiedLink, ModelExtras]:
     """Read a model file; errors name the file, the key and what is wrong."""
     label, root = read_toml(path)
@@ -156,6 +169,7 @@ def load_model(path: str | Path) -> tuple[IdentifiedLink, ModelExtras]:
         ident = IdentifiedLink(motor_gain=gain, motor_pole=pole, modes=tuple(modes))
     except ValueError as exc:
         raise ValueError(f"{label}: {exc}") from None
+    _check_motor_scale(motor, gain)
     limits = Limits(
         **_optional_fields(
             root.sub_table("limits", required=False), Limits, ("V_m_max", "V_p_max", "theta_max_rad")

@@ -17,11 +17,20 @@ import argparse
 import csv
 import json
 import math
+import warnings
 from dataclasses import replace
 from pathlib import Path
 
-from flexlink.config.controller_file import load_controller_parameters, save_controller_parameters
-from flexlink.config.model_file import ModelExtras, plant_from_model, resolve_model
+from flexlink.analysis.moves import format_move_table, move_metrics
+from flexlink.config.controller_file import (
+    load_controller_model,
+    load_controller_parameters,
+    save_controller_parameters,
+)
+from flexlink.config.fingerprint import check_controller_model, model_tag
+from flexlink.config.model_file import ModelExtras, plant_from_model, resolve_model, setpoint_range
+from flexlink.config.paths import check_output_dir
+from flexlink.config.setpoints import parse_setpoints
 from flexlink.control.controller import TwoStageController
 from flexlink.control.parameters import ControllerParameters
 from flexlink.design.design import DesignReport, design_controller
@@ -30,6 +39,7 @@ from flexlink.model.identified import IdentifiedLink
 from flexlink.sim.metrics import run_metrics
 from flexlink.sim.result import SimulationResult
 from flexlink.sim.simulator import simulate
+from flexlink.validation import FlexlinkWarning
 
 _SPEC_OPTIONS = {
     "sample_time": "sample_time_s",
@@ -84,12 +94,29 @@ def add_design_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
 
 
+def _given_options(args: argparse.Namespace) -> dict[str, str]:
+    """DesignSpec field -> command-line option, for the options given on the command line."""
+    return {f: "--" + o.replace("_", "-") for o, f in _SPEC_OPTIONS.items() if getattr(args, o, None) is not None}
+
+
+def with_option_names(message: str, args: argparse.Namespace | None) -> str:
+    """Name the command-line option (``--sample-time``) where the message names its field."""
+    if args is None:
+        return message
+    for name, option in _given_options(args).items():
+        message = message.replace(f"design.{name}", option).replace(name, f"{option} ({name})")
+    return message
+
+
 def _spec_from_args(extras: ModelExtras, args: argparse.Namespace):
     overrides = {f: getattr(args, o) for o, f in _SPEC_OPTIONS.items() if getattr(args, o, None) is not None}
     if any(f in overrides for f in _SPEED_FIELDS):
         # a speed option on the command line replaces the file's speed target
         overrides = {f: None for f in _SPEED_FIELDS} | overrides
-    return replace(extras.design, **overrides)
+    try:
+        return replace(extras.design, **overrides)
+    except ValueError as exc:
+        raise ValueError(with_option_names(str(exc), args)) from None
 
 
 def design_from_model(
@@ -97,17 +124,28 @@ def design_from_model(
 ) -> DesignReport:
     """The design ``flexlink design`` computes for a loaded model."""
     spec = extras.design if args is None else _spec_from_args(extras, args)
-    return design_controller(ident, plant_from_model(ident, extras), spec, name=extras.name)
+    try:
+        return design_controller(ident, plant_from_model(ident, extras), spec, name=extras.name)
+    except ValueError as exc:
+        message = with_option_names(str(exc), args)
+        if message == str(exc):
+            raise
+        raise type(exc)(message) from None
 
 
 def run_design(args: argparse.Namespace) -> int:
     from flexlink.design.report import write_report
 
+    out = check_output_dir(args.out)
     ident, extras = resolve_model(args.model)
     report = design_from_model(ident, extras, args)
-    out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    save_controller_parameters(report.parameters, out / "controller.toml", header=f"designed for model {extras.name}")
+    save_controller_parameters(
+        report.parameters,
+        out / "controller.toml",
+        header=f"designed for model {extras.name}",
+        model=model_tag(ident, extras),
+    )
     data = write_report(report, out, None if args.no_figures else _pyplot())
     p = report.parameters
     print(f"model {extras.name}: wrote controller.toml, design.json, design.md to {out}")
@@ -129,39 +167,43 @@ def _fmt(x: float | None) -> str:
 # ----------------------------------------------------------------------------- simulate
 
 
-def parse_setpoints(text: str) -> list[tuple[float, float]]:
-    """``"0:0.5,6:0.2"`` -> ``[(0.0, 0.5), (6.0, 0.2)]`` (time [s] : tip angle [rad])."""
-    pairs = []
-    for item in text.split(","):
-        parts = item.strip().split(":")
-        try:
-            if len(parts) != 2:
-                raise ValueError
-            pairs.append((float(parts[0]), float(parts[1])))
-        except ValueError:
-            raise ValueError(
-                f"--setpoints: expected TIME_S:ANGLE_RAD pairs separated by commas (e.g. '0:0.5,6:0.2'), got {item!r}"
-            ) from None
-    return pairs
-
-
 def add_simulate_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of ``flexlink simulate``."""
     _add_model_argument(parser)
     parser.add_argument(
         "--controller", metavar="FILE", help="controller.toml (default: design one in memory from the model)"
     )
-    parser.add_argument("--setpoints", metavar="T:RAD,...", help="set-points, e.g. '0:0.5,6:0.2' (default 0:step)")
+    parser.add_argument(
+        "--setpoints",
+        metavar="RAD|T:RAD,...",
+        help="tip set-point in rad (0.5), or time_s:angle_rad pairs such as '0:0.5,6:-0.2' (default: the model's step)",
+    )
     parser.add_argument("--duration", type=float, metavar="S", help="simulated time [s] (default last set-point + 8)")
+    parser.add_argument(
+        "--strict", action="store_true", help="refuse a --controller designed for another model (default: warn)"
+    )
     parser.add_argument("--stage1-only", action="store_true", help="never switch to stage 2 (the brake still engages)")
     parser.add_argument("--out", default="simulate-out", metavar="DIR", help="output directory (default simulate-out)")
     parser.add_argument("--no-figures", action="store_true", help="skip the PNG plot")
 
 
-def controller_for(ident: IdentifiedLink, extras: ModelExtras, controller_file: str | None) -> ControllerParameters:
-    if controller_file is not None:
-        return load_controller_parameters(controller_file)
-    return design_from_model(ident, extras).parameters
+def controller_for(
+    ident: IdentifiedLink,
+    extras: ModelExtras,
+    controller_file: str | None,
+    strict: bool = False,
+    model_arg: str | None = None,
+) -> ControllerParameters:
+    """The controller file's parameters (checked against the model), or a design in memory."""
+    if controller_file is None:
+        return design_from_model(ident, extras).parameters
+    params = load_controller_parameters(controller_file)
+    message = check_controller_model(
+        f"--controller {controller_file}", load_controller_model(controller_file), ident, extras, strict, model_arg
+    )
+    if message:
+        warnings.warn(message, FlexlinkWarning, stacklevel=2)
+    return params
 
 
 def write_timeseries(result: SimulationResult, path: Path) -> None:
@@ -202,27 +244,37 @@ def plot_simulation(result: SimulationResult, path: Path, title: str) -> None:
 
 
 def run_simulate(args: argparse.Namespace) -> int:
+    out = check_output_dir(args.out)
+    if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
+        raise ValueError(f"--duration must be a positive number of seconds, got {args.duration:g}")
     ident, extras = resolve_model(args.model)
-    params = controller_for(ident, extras, args.controller)
-    plant = plant_from_model(ident, extras)
-    setpoints = parse_setpoints(args.setpoints) if args.setpoints else [(0.0, extras.design.step_rad)]
+    if args.setpoints:
+        setpoints = parse_setpoints(args.setpoints, *setpoint_range(extras))
+    else:
+        setpoints = [(0.0, extras.design.step_rad)]
     duration = args.duration if args.duration is not None else max(t for t, _ in setpoints) + 8.0
+    if setpoints[-1][0] >= duration:
+        raise ValueError(
+            f"--duration {duration:g} s ends before the last set-point at {setpoints[-1][0]:g} s; "
+            "simulate longer or drop that set-point"
+        )
+    params = controller_for(ident, extras, args.controller, args.strict, args.model)
+    plant = plant_from_model(ident, extras)
     controller = TwoStageController(params, stage2_enabled=not args.stage1_only)
     result = simulate(plant, controller, setpoints, duration)
-    out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     write_timeseries(result, out / "timeseries.csv")
     metrics = run_metrics(result, move_start_s=max(t for t, _ in setpoints))
-    clean = {k: (v if math.isfinite(v) else None) for k, v in metrics.as_dict().items()}
+    moves = move_metrics(result, setpoints)
+    clean: dict[str, object] = {k: (v if math.isfinite(v) else None) for k, v in metrics.as_dict().items()}
+    clean["moves"] = [m.as_dict() for m in moves]
     (out / "metrics.json").write_text(json.dumps(clean, indent=2) + "\n")
     if not args.no_figures:
         source = args.controller or "designed in memory"
         plot_simulation(result, out / "simulation.png", f"{extras.name}: controller {source}")
-    print(
-        f"simulated {duration:g} s of model {extras.name}: switch {_fmt(metrics.switch_time_s)} s, settling "
-        f"{_fmt(metrics.settling_time_s)} s, final error {metrics.final_error_rad:.3g} rad; wrote {out}/timeseries.csv"
-    )
+    print(f"simulated {duration:g} s of model {extras.name}; wrote {out}/timeseries.csv and metrics.json")
+    print(format_move_table(moves))
     return 0
 
 
-__all__ = ["add_design_arguments", "add_simulate_arguments", "parse_setpoints", "run_design", "run_simulate"]
+__all__ = ["add_design_arguments", "add_simulate_arguments", "run_design", "run_simulate"]

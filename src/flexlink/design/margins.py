@@ -158,8 +158,13 @@ def frequency_grid(loop: Loop, points: int = 3000) -> np.ndarray:
         if z.imag > 0 and -z.real < 0.2 * abs(z):
             width = max(-z.real, 1e-6 * z.imag)
             grid.append(z.imag + width * np.linspace(-8, 8, 161))
-    w = np.concatenate(grid)
-    return np.unique(w[w > 0])
+    w = np.unique(np.concatenate(grid))
+    w = w[w > 0]
+    # an undamped mode (zero damping is allowed) has a pole on the axis: L(jw) is infinite there
+    undamped = p[np.abs(p.real) <= 1e-12 * np.maximum(np.abs(p), 1.0)]
+    if undamped.size:
+        w = w[np.min(np.abs(1j * w[:, None] - undamped[None, :]), axis=1) > 1e-9 * w]
+    return w
 
 
 def frequency_response(loop: Loop, w: np.ndarray) -> np.ndarray:

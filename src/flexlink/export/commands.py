@@ -18,29 +18,40 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         action="store_true",
         help="export without stage 2 (the move ends braked, as stage2_enabled=False)",
     )
+    parser.add_argument(
+        "--model", default=None, metavar="FILE|paper", help="check that --controller was designed for this model"
+    )
+    parser.add_argument("--strict", action="store_true", help="with --model: refuse a controller of another model")
 
 
-def load_parameters(path: Path | None) -> ControllerParameters:
+def load_parameters(path: Path | None, model: str | None = None, strict: bool = False) -> ControllerParameters:
+    """The controller to export; says which one when ``--controller`` is left out."""
     if path is None:
         from flexlink.control.paper import paper_controller_parameters
 
+        print("flexlink export-c: no --controller given: exporting the paper's controller (eqs. 22-27)", flush=True)
         return paper_controller_parameters()
-    try:
-        from flexlink.config.controller_file import load_controller_parameters
-    except ImportError as exc:  # the controller-file module is written by another task
-        raise ValueError(
-            f"--controller needs flexlink.config.controller_file, which is not installed ({exc}); "
-            "omit --controller to export the paper's controller"
-        ) from None
+    from flexlink.config.controller_file import load_controller_model, load_controller_parameters, warn_if_other_model
+
     if not Path(path).is_file():
-        raise ValueError(f"--controller: no such file {path}")
-    return load_controller_parameters(path)
+        raise ValueError(f"--controller {path}: no such file; give a controller.toml written by `flexlink design`")
+    if model is not None:
+        return warn_if_other_model(path, model, strict)
+    if strict:
+        raise ValueError("--strict needs --model: the model the controller must have been designed for")
+    params = load_controller_parameters(path)
+    tag = load_controller_model(path)
+    designed = f"designed for model {tag.name!r} ({tag.fingerprint})" if tag else "which records no model"
+    print(f"flexlink export-c: exporting {path}, {designed}; --model FILE checks it", flush=True)
+    return params
 
 
 def run(args: argparse.Namespace) -> int:
+    from flexlink.config.paths import check_output_dir
     from flexlink.export.c_export import export_c
 
-    params = load_parameters(args.controller)
+    check_output_dir(args.out)
+    params = load_parameters(args.controller, args.model, args.strict)
     files = export_c(params, args.out, stage2_enabled=not args.no_stage2)
     print(f"flexlink export-c: wrote {files.header}, {files.source} and {files.readme}")
     print(

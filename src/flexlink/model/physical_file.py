@@ -87,6 +87,12 @@ def parameters_from_mapping(data: Mapping[str, object], source: str = "parameter
         return PhysicalParameters(**values)
     except TypeError as exc:  # pragma: no cover - guarded by the key tables
         raise ValueError(f"{source}: {exc}") from exc
+    except ValueError as exc:  # name the file's table and key, not the dataclass field
+        message = str(exc)
+        for section, keys in SECTIONS.items():
+            for key, field_name in keys.items():
+                message = message.replace(f"PhysicalParameters.{field_name} ", f"[{section}] {key} ")
+        raise ValueError(f"{source}: {message}") from None
 
 
 def _toml_value(value: object) -> str:

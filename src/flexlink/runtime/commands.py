@@ -33,7 +33,7 @@ def add_emulate_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of ``flexlink emulate``."""
     parser.add_argument("--port", type=int, default=0, help="UDP port on 127.0.0.1 (0: a free port, printed)")
     parser.add_argument("--model", default="paper", help="plant: 'paper' (default) or a model file")
-    parser.add_argument("--truth", action="store_true", help="emulate the physics issue's truth rig")
+    parser.add_argument("--truth", action="store_true", help="emulate the truth rig (flexlink.model.truth: 10 modes, friction, sensor noise)")
     parser.add_argument("--sample-time", type=float, default=1e-3, dest="sample_time_s", help="seconds (1e-3)")
     parser.add_argument(
         "--hold-timeout",
@@ -75,7 +75,13 @@ def run_emulate(args: argparse.Namespace) -> int:
     if args.duration_s is not None and not args.duration_s > 0:
         raise ValueError(f"--duration must be a positive number of seconds, got {args.duration_s}")
     plant, sensors = load_plant(args.model, args.truth)
-    emulator = Emulator(plant, args.sample_time_s, args.port, sensors=sensors, hold_timeout_s=args.hold_timeout_s)
+    try:
+        emulator = Emulator(plant, args.sample_time_s, args.port, sensors=sensors, hold_timeout_s=args.hold_timeout_s)
+    except OSError as exc:  # EADDRINUSE and friends: the port, not the plant
+        raise ValueError(
+            f"--port {args.port}: cannot listen on 127.0.0.1 ({exc.strerror}); "
+            "stop the program using it, or pass --port 0 for a free port"
+        ) from None
     try:
         set_realtime_priority(args.rt_priority)
         reduce_timer_slack()
@@ -117,36 +123,30 @@ def add_run_arguments(parser: argparse.ArgumentParser) -> None:
         help="live status line (default: when stderr is a terminal)",
     )
     parser.add_argument("--allow-remote", action="store_true", help="allow a non-loopback rig address")
+    parser.add_argument(
+        "--strict", action="store_true", help="refuse a --controller designed for another --model (default: warn)"
+    )
     _add_common(parser)
 
 
 def parse_setpoints(text: str) -> SetPoints:
-    """``"0.5"`` -> 0.5; ``"0:0.5,10:0"`` -> ``[(0, 0.5), (10, 0)]``."""
-    try:
-        if ":" not in text:
-            value = float(text)
-            if not math.isfinite(value):
-                raise ValueError
-            return value
-        pairs = []
-        for item in text.split(","):
-            t, r = item.split(":")
-            pairs.append((float(t), float(r)))
-        return pairs
-    except ValueError:
-        raise ValueError(
-            f"--setpoints must be an angle in rad or time:angle pairs like 0:0.5,10:0, got {text!r}"
-        ) from None
+    """``"0.5"`` -> 0.5; ``"0:0.5,10:0"`` -> ``[(0, 0.5), (10, 0)]`` (``flexlink.config.setpoints``)."""
+    from flexlink.config.setpoints import parse_setpoints as parse
+
+    pairs = parse(text)
+    return pairs[0][1] if ":" not in text else pairs
 
 
-def load_controller(path: str | None) -> ControllerParameters:
+def load_controller(path: str | None, model: str = "paper", strict: bool = False) -> ControllerParameters:
+    """The ``--controller`` file (warned or, with ``strict``, refused if designed for another model)."""
     if path is None:
         from flexlink.control.paper import paper_controller_parameters
 
+        print("flexlink: no --controller given: using the paper's controller (eqs. 22-27)", flush=True)
         return paper_controller_parameters()
-    from flexlink.config.controller_file import load_controller_parameters
+    from flexlink.config.controller_file import warn_if_other_model
 
-    return load_controller_parameters(path)
+    return warn_if_other_model(path, model, strict)
 
 
 def run_run(args: argparse.Namespace) -> int:
@@ -156,7 +156,7 @@ def run_run(args: argparse.Namespace) -> int:
     from flexlink.runtime.timing import RealTimeClock, VirtualClock, set_realtime_priority
 
     setpoints = parse_setpoints(args.setpoints)
-    params = load_controller(args.controller)
+    params = load_controller(args.controller, args.model, args.strict)
     ts = params.sample_time_s
     if not (math.isfinite(args.duration_s) and args.duration_s > 0):
         raise ValueError(f"--duration must be a positive number of seconds, got {args.duration_s}")
