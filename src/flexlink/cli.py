@@ -68,7 +68,6 @@ def add_reproduce_arguments(parser: argparse.ArgumentParser) -> None:
 def run_reproduce(args: argparse.Namespace) -> int:
     from flexlink.analysis.report import write_report
     from flexlink.analysis.reproduce import reproduce_paper
-
     from flexlink.config.paths import check_output_dir
 
     check_output_dir(args.out)

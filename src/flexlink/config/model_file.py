@@ -171,9 +171,7 @@ def load_model(path: str | Path) -> tuple[IdentifiedLink, ModelExtras]:
         raise ValueError(f"{label}: {exc}") from None
     _check_motor_scale(motor, gain)
     limits = Limits(
-        **_optional_fields(
-            root.sub_table("limits", required=False), Limits, ("V_m_max", "V_p_max", "theta_max_rad")
-        )
+        **_optional_fields(root.sub_table("limits", required=False), Limits, ("V_m_max", "V_p_max", "theta_max_rad"))
     )
     phys_reader = root.sub_table("physical", required=False)
     physical = RigData(
@@ -329,9 +327,7 @@ def load_physical_model(path: str | Path) -> tuple[IdentifiedLink, ModelExtras]:
         vibrometer_window_rad=plant.vibrometer_window_rad,
         tip_participation=tuple(float(v) for v in lnk.phi_tip_m * lnk.gamma / lnk.length_m),
     )
-    extras = ModelExtras(
-        name=path.stem, limits=Limits(mot.V_m_max, plant.V_p_max), physical=physical, rig=plant
-    )
+    extras = ModelExtras(name=path.stem, limits=Limits(mot.V_m_max, plant.V_p_max), physical=physical, rig=plant)
     return ident, extras
 
 

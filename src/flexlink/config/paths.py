@@ -18,7 +18,9 @@ def check_output_dir(path: str | Path, option: str = "--out") -> Path:
     while not parent.exists():
         parent = parent.parent
     if not parent.is_dir():
-        raise ValueError(f"{option} {path}: {parent} is a file, so no directory can be made under it; choose another path")
+        raise ValueError(
+            f"{option} {path}: {parent} is a file, so no directory can be made under it; choose another path"
+        )
     if not os.access(parent, os.W_OK | os.X_OK):
         raise ValueError(f"{option} {path}: {parent} is not writable; choose a directory you can write to")
     return path

@@ -33,7 +33,11 @@ def add_emulate_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of ``flexlink emulate``."""
     parser.add_argument("--port", type=int, default=0, help="UDP port on 127.0.0.1 (0: a free port, printed)")
     parser.add_argument("--model", default="paper", help="plant: 'paper' (default) or a model file")
-    parser.add_argument("--truth", action="store_true", help="emulate the truth rig (flexlink.model.truth: 10 modes, friction, sensor noise)")
+    parser.add_argument(
+        "--truth",
+        action="store_true",
+        help="emulate the truth rig (flexlink.model.truth: 10 modes, friction, sensor noise)",
+    )
     parser.add_argument("--sample-time", type=float, default=1e-3, dest="sample_time_s", help="seconds (1e-3)")
     parser.add_argument(
         "--hold-timeout",

@@ -80,10 +80,9 @@ def _report(report: SweepReport) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
+    from flexlink.config.paths import check_output_dir
     from flexlink.sweep.runner import SweepIncomplete, run_sweep
     from flexlink.sweep.spec import load_spec
-
-    from flexlink.config.paths import check_output_dir
 
     out = check_output_dir(args.out if args.out is not None else DEFAULT_OUT / f"sweep-{Path(args.spec).stem}")
     spec = load_spec(args.spec)
