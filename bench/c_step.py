@@ -1,4 +1,4 @@
-"""Time one step of the exported C controller (issue 6: target < 1 us per step).
+"""Time one step of the exported C controller (target: < 1 us per step).
 
 Exports the paper controller (``flexlink.export.export_c``), compiles it with a small
 C driver (``cc -O2 -ffp-contract=off``) and replays the sensor readings of a

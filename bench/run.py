@@ -1,4 +1,4 @@
-"""flexlink performance benchmarks (issue 5): ``python bench/run.py [--json]``.
+"""flexlink performance benchmarks: ``python bench/run.py [--json]``.
 
 One run measures, on this machine:
 
@@ -13,7 +13,7 @@ One run measures, on this machine:
 5. median and p99 latency of the pure-Python ``TwoStageController.step``;
 6. peak memory of a child process running the 10,000-case batch without series.
 
-Ratios are printed next to the times, and each target of the issue is checked.
+Ratios are printed next to the times, and each performance target is checked.
 """
 
 from __future__ import annotations

@@ -255,7 +255,7 @@ def test_completeness_relations(mu, j, tol_p):
 
 def test_tip_participations_notes_values():
     p = tip_participations(0.02, 4)
-    # NOTES.md, to the digits given
+    # docs/paper-notes.md, to the digits given
     assert np.all(np.abs(p - [1.13, -0.169, 0.057, -0.027]) <= [5e-3, 5e-4, 5e-4, 5e-4])
     scaled = beam_modes(BeamParameters(3.0, 40.0, 1.7, 0.02 * 3.0 * 1.7), 4)
     np.testing.assert_allclose(scaled.tip_participation, p, rtol=1e-10)

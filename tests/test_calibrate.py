@@ -61,7 +61,7 @@ def test_calibrated_platform_reproduces_paper_closed_loop_poles():
 
 def test_k1_needs_the_largest_correction():
     result = calibrate(paper_identified_link())
-    k_theory_per_EI_L = 3.93  # NOTES.md: w_1^2 gamma_1^2 L / EI at mu ~ 0.02
+    k_theory_per_EI_L = 3.93  # docs/paper-notes.md: w_1^2 gamma_1^2 L / EI at mu ~ 0.02
     EI_per_L = result.params.EI_N_m2 / result.params.length_m
     assert result.coupling_correction[0] == pytest.approx(5.0 / (k_theory_per_EI_L * EI_per_L), rel=2e-3)
     assert result.coupling_correction[0] > 1.3 and np.all(result.coupling_correction[1:] < 1.0)

@@ -18,7 +18,7 @@ from flexlink.design.design import DesignReport, design_controller
 from flexlink.model.beam import BeamParameters, beam_modes
 from flexlink.model.identified import IdentifiedLink, IdentifiedMode
 
-PAPER_BETA1 = 1.8393  # first root of the frequency equation at mu = 0.02 (NOTES.md)
+PAPER_BETA1 = 1.8393  # first root of the frequency equation at mu = 0.02 (docs/paper-notes.md)
 RHO_KG_M = 0.336  # gives k_1 ~ 5 like eq. (24)
 PEA_N_M_PER_V = 0.00418  # gives |n_1| ~ 0.015 like eq. (26)
 

@@ -34,7 +34,7 @@ def test_minimal_realisation_matches_the_loops_module(kc, lam):
 
 
 def test_first_mode_poles_of_the_paper_design():
-    """NOTES.md: slowest poles about -2.97 +/- 0.39j and -4.88 +/- 17.6j, both from the motor/mode-1 pair."""
+    """docs/paper-notes.md: slowest poles about -2.97 +/- 0.39j and -4.88 +/- 17.6j, both from the motor/mode-1 pair."""
     tracker = Stage1Poles(paper_identified_link(), PAPER_SERVO)
     p = tracker(PAPER_OUTER.Kc, PAPER_OUTER.lam)
     first = p[tracker.labels == FIRST]

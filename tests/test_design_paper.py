@@ -54,7 +54,7 @@ def python_control_stage1(servo, outer, ident):
     vc = ct.summing_junction(["u1", "-u2"], "V_c")
     cl = ct.interconnect([motor, link, c, c1, c2, err, vc], inputs="r", outputs="theta_m")
     p = np.linalg.eigvals(cl.A)
-    # Not loop poles: the integration constant of C (origin, NOTES.md), and the second copy
+    # Not loop poles: the integration constant of C (origin, docs/paper-notes.md), and the second copy
     # of -g that separate realisations of C1 and C2 carry (they share the pole s = -g).
     p = p[np.abs(p) > 1e-6]
     return np.delete(p, np.argmin(np.abs(p + servo["g"])))
@@ -117,7 +117,7 @@ def test_stage2_damps_every_mode_more_than_stage1_alone(data):
     for m in data["mode_damping"]:
         assert m["stage2"] > m["open_loop"]  # after the switch stage 1 leaves the braked link ringing
         if m["mode"] > 1:
-            assert m["stage2"] > m["stage1"]  # stage 1 does not damp modes 2..n (NOTES.md)
+            assert m["stage2"] > m["stage1"]  # stage 1 does not damp modes 2..n (docs/paper-notes.md)
 
 
 def test_margins_and_sampled_loops(data):
@@ -143,5 +143,5 @@ def test_switching_choice_and_check_run(data):
     assert abs(run.reference[k] - run.theta_m[k]) <= sw["position_tol_rad"]
     assert math.isfinite(sw["check_run"]["settling_time_s"])
     assert abs(sw["check_run"]["final_error_rad"]) <= sw["position_tol_rad"]
-    # the paper's eq. (20) alone fires during the transient (NOTES.md switching hazard)
+    # the paper's eq. (20) alone fires during the transient (docs/paper-notes.md switching hazard)
     assert sw["paper_eq20_fires_s"] < sw["ready_time_s"]

@@ -50,8 +50,8 @@ def test_kp_beats_153_inside_the_stable_range():
     ident = paper_identified_link()
     d = design_kp(ident, filter_bank(ident, 1e-3), "damping")
     lo, hi = d.stable_kp_range
-    assert lo == 0.0 and hi == pytest.approx(322, rel=0.01)  # NOTES.md: stable up to ~322
-    assert 160 < d.parameters.kp < 185  # NOTES.md: peak near ~170
+    assert lo == 0.0 and hi == pytest.approx(322, rel=0.01)  # docs/paper-notes.md: stable up to ~322
+    assert 160 < d.parameters.kp < 185  # docs/paper-notes.md: peak near ~170
     assert d.min_damping >= d.paper_min_damping >= 0.08
     # stable just inside, unstable just outside the reported range
     assert objective(np.linalg.eigvals(stage2_matrix(ident, d.parameters, 0.999 * hi)), "damping") > 0

@@ -54,7 +54,7 @@ def test_design_law_places_the_four_poles_and_cancels_the_fast_pair(a, b):
 
 def test_paper_servo_is_the_design_law_within_2_percent():
     a, b, worst = fit_servo_poles(PAPER_SERVO, K, P)
-    assert 670 < a < 690 and 8.9 < b < 9.1  # NOTES.md: a ~ 679, b ~ 8.99
+    assert 670 < a < 690 and 8.9 < b < 9.1  # docs/paper-notes.md: a ~ 679, b ~ 8.99
     assert worst < 0.02
     for poles in ((a, b), (679.0, 8.99)):
         servo = servo_from_poles(K, P, *poles)

@@ -131,7 +131,7 @@ def test_scenarios_cover_what_they_claim(runs):
     assert np.max(np.abs(runs["saturation_V_m"][0].V_m)) == 10.0  # controller limit; the rig clips at 6 V
     assert np.max(np.abs(runs["saturation_V_p"][0].V_p)) == 0.3
     early = runs["paper_rule"][0].switch_time_s
-    assert early < runs["guarded_both_stages"][0].switch_time_s  # eq. (20) alone fires early (NOTES.md)
+    assert early < runs["guarded_both_stages"][0].switch_time_s  # eq. (20) alone fires early (docs/paper-notes.md)
     pea = runs["pea_torque_on_hub_and_strain_gauge"][0]
     assert np.max(np.abs(pea.V_p)) > 0.1  # stage 2 drives the PEA while the hub term is active
     static = runs["static_above_coulomb"][0]

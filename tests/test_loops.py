@@ -65,14 +65,14 @@ def test_stage1_poles_match_an_independent_state_space_loop(paper):
     assert reported.size == expected.size
     match_within(reported, expected, 0.005)
     assert np.max(reported.real) < 0
-    # NOTES.md: slowest poles about -2.97 +/- 0.39j and -4.88 +/- 17.6j
+    # docs/paper-notes.md: slowest poles about -2.97 +/- 0.39j and -4.88 +/- 17.6j
     slow = loops.upper_half(reported)[:2]
     assert slow[0] == pytest.approx(-2.97 + 0.39j, abs=0.02)
     assert slow[1] == pytest.approx(-4.88 + 17.6j, abs=0.05)
 
 
 def test_servo_poles_are_the_design_law(paper):
-    # NOTES.md: -679.08 +/- 8.01j and -8.94 +/- 0.99j; compare with the polynomial of eq. (15) directly
+    # docs/paper-notes.md: -679.08 +/- 8.01j and -8.94 +/- 0.99j; compare with the polynomial of eq. (15) directly
     s = PAPER_SERVO
     K, p = 39.26, 4.24
     char = np.polyadd(
@@ -92,7 +92,7 @@ def test_stage2_poles_match_an_independent_feedback(paper):
     z = -expected.real / np.abs(expected)
     assert paper.min_damping_closed == pytest.approx(z.min(), rel=1e-6)
     assert paper.min_damping_closed > 10 * paper.min_damping_open
-    # K_p = 153 is inside the stable range, whose upper end is near 322 (NOTES.md)
+    # K_p = 153 is inside the stable range, whose upper end is near 322 (docs/paper-notes.md)
     lo, hi = paper.stable_kp_range
     assert lo <= 0.0 < 153.0 < hi
     assert hi == pytest.approx(322, rel=0.01)

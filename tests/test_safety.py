@@ -215,7 +215,7 @@ def test_stage2_switch_refused_with_a_stale_vibrometer_paper_rule(move):
         o = paper.step(stale, k * TS)
         if o.command.stage == Stage.BRAKE:
             switched_safe = k
-    assert switched_bare is not None and switched_bare < 1500  # the paper rule fires early (NOTES.md)
+    assert switched_bare is not None and switched_bare < 1500  # the paper rule fires early (docs/paper-notes.md)
     assert switched_safe is None
 
 

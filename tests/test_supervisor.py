@@ -64,7 +64,7 @@ def test_paper_rule_fires_mid_transient_and_guarded_rule_waits():
     plant = paper_platform(coulomb_friction_N_m=0.0)
     paper = simulate(plant, _controller("paper"), 0.5, 4.0)
     guarded = simulate(plant, _controller("guarded"), 0.5, 4.0)
-    assert paper.switch_time_s < 1.0  # the zero crossing of V_m of NOTES.md
+    assert paper.switch_time_s < 1.0  # the zero crossing of V_m of docs/paper-notes.md
     assert abs(paper.at("theta_m", paper.switch_time_s) - 0.5) > 0.1
     # the mean |V_m| over the last 10 samples really was <= mu when eq. (20) fired
     k = int(round(paper.switch_time_s / 1e-3))

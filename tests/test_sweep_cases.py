@@ -116,7 +116,7 @@ def test_default_case_is_the_paper_platform_and_controller():
 
 
 def beam_roots(mu: float, n: int) -> np.ndarray:
-    """Roots of 1 + cos b cosh b + mu b (cos b sinh b - sin b cosh b) = 0 (NOTES.md), divided by cosh b."""
+    """Roots of 1 + cos b cosh b + mu b (cos b sinh b - sin b cosh b) = 0 (docs/paper-notes.md), divided by cosh b."""
 
     def f(b: float) -> float:
         return 1 / math.cosh(b) + math.cos(b) + mu * b * (math.cos(b) * math.tanh(b) - math.sin(b))

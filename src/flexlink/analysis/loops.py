@@ -45,7 +45,7 @@ def hidden_origin_mode_removed(p: np.ndarray, tol: float = 1e-7) -> np.ndarray:
 
     The integrator of ``C(s)`` acts on ``Gamma_coup``, whose model has ``s^2`` zeros
     (eq. 24): the constant of that integration is an uncontrollable mode at ``s = 0``
-    (a strain offset makes ``theta_m`` drift through it, NOTES.md). It does not move the
+    (a strain offset makes ``theta_m`` drift through it, docs/paper-notes.md). It does not move the
     reference response, so it is left out of the reported closed-loop poles.
     """
     p = np.asarray(p)

@@ -37,7 +37,7 @@ def claims(r: Reproduction) -> list[Claim]:
     ratio = r.tip_speed_peak_without_stage2 / r.tip_speed_peak_with_stage2
     return [
         Claim(
-            "Eq. (27) filters from eqs. (26), (18), (19) (corrected form, NOTES.md)",
+            "Eq. (27) filters from eqs. (26), (18), (19) (corrected form, docs/paper-notes.md)",
             "F_1..F_4 as printed",
             f"max coefficient error {100 * r.filters_max_rel_error:.3f} %",
             "yes" if r.filters_max_rel_error < 1e-3 else "no",

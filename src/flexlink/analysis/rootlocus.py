@@ -2,7 +2,7 @@
 
 python-control's ``root_locus`` works on polynomials; the stage-2 loop is 16th order
 with poles spread over three decades, where polynomial roots are unreliable
-(NOTES.md). Here the closed loop is rebuilt for each gain and its state matrix
+(docs/paper-notes.md). Here the closed loop is rebuilt for each gain and its state matrix
 eigenvalues are taken.
 """
 

@@ -93,7 +93,7 @@ class SwitchingParameters:
     ``rule = "guarded"`` (default): the same condition must also hold with the motor
     within ``position_tol_rad`` of its set-point, for ``hold_s`` without interruption,
     and with a valid vibrometer reading. This rejects the zero crossings of ``V_m``
-    during the transient that fire eq. (20) early (NOTES.md).
+    during the transient that fire eq. (20) early (docs/paper-notes.md).
 
     Stage 2 ends, and the controller returns to rest ready for the next set-point,
     when ``|v_tip|`` has stayed below ``done_v_tip_m_s`` for ``done_hold_s``, or after

@@ -1,4 +1,4 @@
-"""The safety supervisor: fault handling around the two-stage controller (issue 6, part 3).
+"""The safety supervisor: fault handling around the two-stage controller.
 
 Per sample, as a block diagram (``docs/faults.md`` has the tables)::
 

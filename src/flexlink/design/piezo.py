@@ -1,6 +1,6 @@
 """Stage 2 (Fig. 4): band-pass filter bank (eqs. 18-19, corrected) and the gain ``K_p``.
 
-Filters (NOTES.md item 1; they reproduce eq. 27 to 0.1 %)::
+Filters (docs/paper-notes.md, section 1; they reproduce eq. 27 to 0.1 %)::
 
     F_i(s) = sigma_i B_i s / (s^2 + B_i s + (w_i^2 - B_i^2 / 4)),   B_i = w_i / sqrt(2)   (eq. 19)
 

@@ -55,7 +55,7 @@ def paper_servo_errors(report: DesignReport) -> dict[str, float] | None:
 
 
 def report_dict(report: DesignReport) -> dict[str, object]:
-    """Everything ``design.json`` holds (keys of the issue first)."""
+    """Everything ``design.json`` holds (headline keys first)."""
     p = report.parameters
     sv, od, pz = report.servo, report.outer, report.piezo
     out: dict[str, object] = {

@@ -4,7 +4,7 @@ The continuous design is only a means; what runs is ``TwoStageController``'s blo
 (``Stage1``, ``Stage2``, discretised by ``method``) against the rig held over each
 sample (what ``flexlink.sim.simulator`` does, without friction). These are the loops
 whose stability the design must guarantee, and they show what sampling costs (the
-fast servo poles, NOTES.md item 4). Stage 1 runs on the moving rig with the
+fast servo poles, docs/paper-notes.md, section 5). Stage 1 runs on the moving rig with the
 decoupling of eq. (12) applied from the sampled strain reading; stage 2 on the braked
 rig.
 
@@ -122,7 +122,7 @@ def _spectrum(name: str, m: np.ndarray, ts: float, drop_unit: bool) -> SampledLo
     z = np.linalg.eigvals(m)
     if drop_unit:
         # The integration constant of C(s): Gamma_coup/V_m has a zero at z = 1 that
-        # cancels C's discrete integrator exactly (NOTES.md); it is not a loop mode.
+        # cancels C's discrete integrator exactly (docs/paper-notes.md); it is not a loop mode.
         k = int(np.argmin(np.abs(z - 1.0)))
         if abs(z[k] - 1.0) < 1e-7:
             z = np.delete(z, k)

@@ -1,4 +1,4 @@
-"""Export the two-stage controller and its safety supervisor to C (issue 6, part 6).
+"""Export the two-stage controller and its safety supervisor to C.
 
 ``export_c(params, out_dir)`` writes ``flexlink_controller.h``, ``flexlink_controller.c``
 and ``README.md``: a state struct, init, set-point and step functions of

@@ -7,7 +7,7 @@ Motor, eq. (1)::
 
     J0 theta_m'' = n K_m V_m - nu theta_m' - Gamma_f - Gamma_coup
 
-Link, eq. (3) projected on the modes of the pseudo-clamped beam (NOTES.md)::
+Link, eq. (3) projected on the modes of the pseudo-clamped beam (docs/paper-notes.md)::
 
     q_i'' + 2 z_i w_i q_i' + w_i^2 q_i = -gamma_i theta_m'' + beta_i V_p
 

@@ -1,7 +1,6 @@
 """Build the rig model from identified transfer functions (eqs. 21, 24, 26).
 
-The identified data fix, per mode (NOTES.md, "Physics that the identified transfer
-functions do not give")::
+The identified data fix, per mode (docs/paper-notes.md, section 9)::
 
     k_i = -c_i gamma_i            eq. (24): Gamma_coup / theta_m residue
     n_i = phi_i(L) beta_i         eq. (26): v_tip / V_p residue
@@ -32,7 +31,7 @@ def implied_tip_mass_ratio(ident: IdentifiedLink) -> float:
     """Tip-mass ratio ``m/(rho L)`` whose beam frequency ratios match the identified ones.
 
     The eq. (24) frequencies are used (ratios 6.29, 17.59, 34.61 on the paper's rig,
-    mu ~ 0.019, NOTES.md); eq. (26)'s give mu ~ 0.026 and p_i within 2 %.
+    mu ~ 0.019, docs/paper-notes.md); eq. (26)'s give mu ~ 0.026 and p_i within 2 %.
     """
     w = np.sqrt([m.coupling_den[2] for m in ident.modes])
     if w.size < 2:

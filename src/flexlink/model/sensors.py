@@ -53,7 +53,7 @@ class SensorParameters:
     starts; 2**22 counts switch as the exact angle does.
     ``strain_noise_N_m``: standard deviation of the coupling-torque reading (2e-4 N m);
     ``strain_offset_N_m``: constant bias (0: the gauge is zeroed at rest before a move,
-    NOTES.md); ``vibrometer_noise_m_s``: standard deviation (1e-5 m/s);
+    docs/paper-notes.md); ``vibrometer_noise_m_s``: standard deviation (1e-5 m/s);
     ``vibrometer_range_m_s``: velocity range (0.5 m/s; 0 = unlimited);
     ``vibrometer_window_rad``: field of view around the aim (0.01 rad; 0 = sees the tip at
     any angle); ``seed``: noise seed.
