@@ -12,6 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from flexlink.control.parameters import SwitchingParameters
+
 Value = float | int | bool | str | tuple[tuple[float, float], ...]
 
 GROUPS = ("plant", "controller", "scenario")
@@ -47,19 +49,20 @@ def _registry() -> dict[str, Parameter]:
     for i in range(1, MAX_MODES + 1):
         plant.append((f"frequency_scale_{i}", float, 1.0, f"stiffness scaling of mode {i} (times frequency_scale)", ()))
         plant.append((f"damping_scale_{i}", float, 1.0, f"damping scaling of mode {i} (times damping_scale)", ()))
+    sw = SwitchingParameters()  # one source for the defaults of the supervisor
     controller = [
         ("kp", float, 153.0, "stage-2 gain K_p, eq. (27)", ()),
         ("Kc", float, 0.84, "outer-loop gain Kc, eq. (25)", ()),
         ("lambda", float, 4.76, "outer-loop zero lambda [1/s], eq. (25)", ()),
         ("decoupling_V_per_N_m", float, 1 / (39.26 * 0.1), "decoupling gain 1/(n K_m) of eq. (12) [V / N m]", ()),
         ("stage2_enabled", bool, True, "run stage 2 after the brake (false: motor stage only)", ()),
-        ("switching.rule", str, "guarded", "switching rule, eq. (20) alone or guarded", ("paper", "guarded")),
-        ("switching.N", int, 10, "samples averaged by eq. (20)", ()),
-        ("switching.mu", float, 0.01, "threshold on the mean |V_m| of eq. (20) [V]", ()),
-        ("switching.position_tol_rad", float, 2e-3, "guarded rule: motor position tolerance [rad]", ()),
-        ("switching.hold_s", float, 0.1, "guarded rule: time the condition must hold [s]", ()),
-        ("switching.done_v_tip_m_s", float, 2e-4, "stage 2 ends below this tip speed [m/s]", ()),
-        ("switching.stage2_timeout_s", float, 10.0, "stage 2 ends after this time [s]", ()),
+        ("switching.rule", str, sw.rule, "switching rule, eq. (20) alone or guarded", ("paper", "guarded")),
+        ("switching.N", int, sw.N, "samples averaged by eq. (20)", ()),
+        ("switching.mu", float, sw.mu, "threshold on the mean |V_m| of eq. (20) [V]", ()),
+        ("switching.position_tol_rad", float, sw.position_tol_rad, "guarded rule: motor position tolerance [rad]", ()),
+        ("switching.hold_s", float, sw.hold_s, "guarded rule: time the condition must hold [s]", ()),
+        ("switching.done_v_tip_m_s", float, sw.done_v_tip_m_s, "stage 2 ends below this tip speed [m/s]", ()),
+        ("switching.stage2_timeout_s", float, sw.stage2_timeout_s, "stage 2 ends after this time [s]", ()),
     ]
     scenario = [
         ("reference_rad", float, 0.5, "tip set-point [rad], or fixed [[time_s, angle_rad], ...]", ()),
