@@ -145,3 +145,14 @@ def test_scheduler_without_dask_names_the_extra(monkeypatch):
 def test_export_without_controller_says_which_it_uses(tmp_path, capsys):
     assert main(["export-c", "--out", str(tmp_path / "c")]) == 0
     assert "exporting the paper's controller (eqs. 22-27)" in capsys.readouterr().out
+
+
+def test_emulate_sample_time_is_named_as_the_option(capsys):
+    assert main(["emulate", "--sample-time", "0", "--duration", "0.1"]) == 2
+    err = _error(capsys)
+    assert "--sample-time must be a positive number of seconds" in err and "sample_time_s" not in err
+
+
+def test_run_without_controller_says_which_it_uses(capsys):
+    assert main(["run", "--rig", "sim", "--fast", "--duration", "0.2", "--setpoints=-0.1"]) == 0
+    assert "using the paper's controller (eqs. 22-27)" in capsys.readouterr().out

@@ -167,3 +167,16 @@ def test_design_with_zero_damping(tmp_path, capsys):
     assert main(["design", "--model", str(model), "--no-figures", "--out", str(tmp_path / "d")]) == 0
     assert (tmp_path / "d" / "controller.toml").is_file()
     assert "Singular" not in capsys.readouterr().err
+
+
+def test_run_checks_the_model(tmp_path, capsys):
+    ctrl = str(_controller_for_paper(tmp_path))
+    other = tmp_path / "stiffer.toml"
+    other.write_text(PAPER.replace("pole = 4.24", "pole = 5.0"))
+    base = ["run", "--rig", "sim", "--fast", "--duration", "0.2", "--controller", ctrl, "--model", str(other)]
+    assert main([*base, "--strict"]) == 2
+    err = capsys.readouterr().err
+    # the other file keeps the name "paper" but not its numbers
+    assert "error:" in err and "(same name, different parameters)" in err
+    assert main(base) == 0
+    assert "warning:" in capsys.readouterr().err

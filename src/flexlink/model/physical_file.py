@@ -92,6 +92,8 @@ def parameters_from_mapping(data: Mapping[str, object], source: str = "parameter
         for section, keys in SECTIONS.items():
             for key, field_name in keys.items():
                 message = message.replace(f"PhysicalParameters.{field_name} ", f"[{section}] {key} ")
+                if key != field_name:  # e.g. pea_x2_m is the key x2_m of [pea]
+                    message = message.replace(field_name, f"[{section}] {key}")
         raise ValueError(f"{source}: {message}") from None
 
 

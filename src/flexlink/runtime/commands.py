@@ -78,6 +78,8 @@ def run_emulate(args: argparse.Namespace) -> int:
         raise ValueError(f"--port must be between 0 and 65535, got {args.port}")
     if args.duration_s is not None and not args.duration_s > 0:
         raise ValueError(f"--duration must be a positive number of seconds, got {args.duration_s}")
+    if not (math.isfinite(args.sample_time_s) and args.sample_time_s > 0):
+        raise ValueError(f"--sample-time must be a positive number of seconds (1e-3: 1 kHz), got {args.sample_time_s}")
     plant, sensors = load_plant(args.model, args.truth)
     try:
         emulator = Emulator(plant, args.sample_time_s, args.port, sensors=sensors, hold_timeout_s=args.hold_timeout_s)
