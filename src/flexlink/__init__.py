@@ -7,7 +7,6 @@ The public names are imported on first use, so that ``flexlink --help`` and
 from __future__ import annotations
 
 import importlib
-from typing import Any
 
 _EXPORTS = {
     "Command": "flexlink.control.controller",
@@ -35,7 +34,7 @@ _EXPORTS = {
 }
 
 
-def __getattr__(name: str) -> Any:
+def __getattr__(name: str) -> object:
     if name not in _EXPORTS:
         raise AttributeError(f"module 'flexlink' has no attribute {name!r}")
     value = getattr(importlib.import_module(_EXPORTS[name]), name)

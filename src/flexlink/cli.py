@@ -7,7 +7,6 @@ import importlib
 import os
 import sys
 import time
-import tomllib
 import warnings
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -97,6 +96,17 @@ def _version() -> str:
         return "unknown"
 
 
+class _VersionAction(argparse.Action):
+    """``--version``; the package metadata is read only when asked (it costs start-up time)."""
+
+    def __init__(self, option_strings: Sequence[str], dest: str, **kwargs: object) -> None:
+        super().__init__(option_strings, dest, nargs=0, default=argparse.SUPPRESS, **kwargs)
+
+    def __call__(self, parser: argparse.ArgumentParser, *args: object) -> None:
+        print(f"flexlink {_version()}")
+        parser.exit()
+
+
 def _selected_command(argv: Sequence[str]) -> str | None:
     """The subcommand named on the command line (the first word that is not an option)."""
     for word in argv:
@@ -117,7 +127,7 @@ def build_parser(
         prog="flexlink",
         description="Two-stage (DC motor + piezoelectric actuator) control of single-link flexible manipulators.",
     )
-    parser.add_argument("--version", action="version", version=f"flexlink {_version()}")
+    parser.add_argument("--version", action=_VersionAction, help="print the installed version and exit")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     selected = _selected_command(argv) if argv is not None else None
     runners: dict[str, Callable[[argparse.Namespace], int]] = {}
@@ -174,8 +184,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         FileNotFoundError,
         IsADirectoryError,
         PermissionError,
-        tomllib.TOMLDecodeError,
-    ) as exc:
+    ) as exc:  # tomllib.TOMLDecodeError and UnicodeDecodeError are ValueErrors
         if os.environ.get("FLEXLINK_DEBUG"):
             raise
         print(f"flexlink {args.command}: error: {exc}", file=sys.stderr)

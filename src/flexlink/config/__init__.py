@@ -7,7 +7,6 @@ parser, output-path checks) load without python-control.
 from __future__ import annotations
 
 import importlib
-from typing import Any
 
 _EXPORTS = {
     "controller_text": "controller_file",
@@ -26,7 +25,7 @@ _EXPORTS = {
 __all__ = sorted(_EXPORTS)
 
 
-def __getattr__(name: str) -> Any:
+def __getattr__(name: str) -> object:
     if name not in _EXPORTS:
         raise AttributeError(f"module 'flexlink.config' has no attribute {name!r}")
     return getattr(importlib.import_module(f"flexlink.config.{_EXPORTS[name]}"), name)
