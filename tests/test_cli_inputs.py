@@ -156,3 +156,11 @@ def test_emulate_sample_time_is_named_as_the_option(capsys):
 def test_run_without_controller_says_which_it_uses(capsys):
     assert main(["run", "--rig", "sim", "--fast", "--duration", "0.2", "--setpoints=-0.1"]) == 0
     assert "using the paper's controller (eqs. 22-27)" in capsys.readouterr().out
+
+
+def test_run_refuses_setpoints_beyond_the_models_range(tmp_path, capsys):
+    model = tmp_path / "short.toml"
+    model.write_text(PAPER.replace("[limits]", "[limits]\ntheta_max_rad = 0.2", 1))
+    assert main(["run", "--rig", "sim", "--fast", "--model", str(model), "--setpoints", "0:0.1,1:0.3"]) == 2
+    err = _error(capsys)
+    assert "--setpoints: angle 0.3 rad (at 1 s) is outside +/-0.2 rad" in err

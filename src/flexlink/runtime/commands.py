@@ -135,11 +135,19 @@ def add_run_arguments(parser: argparse.ArgumentParser) -> None:
     _add_common(parser)
 
 
-def parse_setpoints(text: str) -> SetPoints:
-    """``"0.5"`` -> 0.5; ``"0:0.5,10:0"`` -> ``[(0, 0.5), (10, 0)]`` (``flexlink.config.setpoints``)."""
+def parse_setpoints(text: str, model: str | None = None) -> SetPoints:
+    """``"0.5"`` -> 0.5; ``"0:0.5,10:0"`` -> ``[(0, 0.5), (10, 0)]`` (``flexlink.config.setpoints``).
+
+    With ``model``, angles beyond that model's set-point range are refused.
+    """
     from flexlink.config.setpoints import parse_setpoints as parse
 
-    pairs = parse(text)
+    if model is None:
+        pairs = parse(text)
+    else:
+        from flexlink.config.model_file import resolve_model, setpoint_range
+
+        pairs = parse(text, *setpoint_range(resolve_model(model)[1]))
     return pairs[0][1] if ":" not in text else pairs
 
 
@@ -161,7 +169,7 @@ def run_run(args: argparse.Namespace) -> int:
     from flexlink.runtime.status import StatusLine
     from flexlink.runtime.timing import RealTimeClock, VirtualClock, set_realtime_priority
 
-    setpoints = parse_setpoints(args.setpoints)
+    setpoints = parse_setpoints(args.setpoints, args.model)
     params = load_controller(args.controller, args.model, args.strict)
     ts = params.sample_time_s
     if not (math.isfinite(args.duration_s) and args.duration_s > 0):
