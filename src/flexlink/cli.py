@@ -171,6 +171,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.command is None:
         parser.print_help()
         return 2
+    if args.command not in runners:  # its module is not part of this installation
+        print(f"flexlink {args.command}: error: this command is not available in this installation", file=sys.stderr)
+        return 2
     try:
         with warnings.catch_warnings():
             warnings.showwarning = _one_line_warning(args.command)
