@@ -17,6 +17,7 @@ import argparse
 import csv
 import json
 import math
+import re
 import warnings
 from dataclasses import replace
 from pathlib import Path
@@ -104,7 +105,9 @@ def with_option_names(message: str, args: argparse.Namespace | None) -> str:
     if args is None:
         return message
     for name, option in _given_options(args).items():
-        message = message.replace(f"design.{name}", option).replace(name, f"{option} ({name})")
+        message = re.sub(rf"\bdesign\.{name}\b", option, message)
+        if "_" in name:  # an identifier such as sample_time_s, not a plain word such as "method"
+            message = re.sub(rf"(?<![-.\w]){name}\b", f"{option} ({name})", message)
     return message
 
 
