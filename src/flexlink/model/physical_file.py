@@ -87,6 +87,14 @@ def parameters_from_mapping(data: Mapping[str, object], source: str = "parameter
         return PhysicalParameters(**values)
     except TypeError as exc:  # pragma: no cover - guarded by the key tables
         raise ValueError(f"{source}: {exc}") from exc
+    except ValueError as exc:  # name the file's table and key, not the dataclass field
+        message = str(exc)
+        for section, keys in SECTIONS.items():
+            for key, field_name in keys.items():
+                message = message.replace(f"PhysicalParameters.{field_name} ", f"[{section}] {key} ")
+                if key != field_name:  # e.g. pea_x2_m is the key x2_m of [pea]
+                    message = message.replace(field_name, f"[{section}] {key}")
+        raise ValueError(f"{source}: {message}") from None
 
 
 def _toml_value(value: object) -> str:
@@ -132,6 +140,8 @@ def load_physical_parameters(path: str | Path) -> PhysicalParameters:
         data = tomllib.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError as exc:
         raise ValueError(f"physical-parameter file {path} does not exist") from exc
+    except UnicodeDecodeError as exc:
+        raise ValueError(f"{path}: not a text file (byte {exc.start} is not UTF-8); expected a TOML file") from None
     except tomllib.TOMLDecodeError as exc:
         raise ValueError(f"{path}: not valid TOML ({exc})") from exc
     return parameters_from_mapping(data, str(path))
