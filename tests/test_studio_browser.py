@@ -220,9 +220,9 @@ def test_bad_input_shows_a_message_and_the_server_keeps_working(page) -> None:
     box.fill("0:0.5, 0:0.2")
     box.press("Enter")
     deadline = time.monotonic() + 20
-    while "increase" not in _message(page) and time.monotonic() < deadline:
+    while "twice" not in _message(page) and time.monotonic() < deadline:
         time.sleep(0.05)
-    assert "times must increase" in _message(page)
+    assert "time 0 s appears twice" in _message(page)
     _shot(page, "studio-error")
     box.fill("0:0.3")
     box.press("Enter")

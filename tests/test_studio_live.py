@@ -124,12 +124,12 @@ def test_move_metrics_on_constructed_signals() -> None:
 @pytest.mark.parametrize(
     ("text", "message"),
     [
-        ("", "give an angle"),
-        ("0:0.5, 0:0.2", "increase strictly"),
-        ("2:0.5, 1:0.2", "increase strictly"),
+        ("", "empty"),
+        ("0:0.5, 0:0.2", "appears twice"),
+        ("2:0.5, 1:0.2", "comes after"),
         ("0:abc", "not a number"),
-        ("0:1e9", "2 pi"),
-        ("0:0.5, 12:0.1", "[0, 10) s"),
+        ("0:1e9", "outside"),
+        ("0:0.5, 12:0.1", "raise the duration"),
     ],
 )
 def test_setpoint_text_is_checked(text: str, message: str) -> None:

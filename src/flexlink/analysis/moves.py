@@ -3,6 +3,10 @@
 A move starts at its set-point's time and lasts until the next set-point (the last one
 until the end of the run). Times are relative to the move's start; ``nan`` marks an
 event that did not happen within the move (no switch, never settled).
+
+Settled means ``|theta_t - theta_t*| <= tol_rad`` from then on to the end of the move;
+with ``v_tip_tol_m_s`` also ``|v_tip| <= v_tip_tol_m_s`` (the tip at rest, not only on
+target: ``TIP_REST_M_S`` is the level the studio and the comparison of controllers use).
 """
 
 from __future__ import annotations
@@ -33,8 +37,23 @@ class MoveMetrics:
         return {k: (v if math.isfinite(v) else None) for k, v in asdict(self).items()}
 
 
-def _settling(t: np.ndarray, theta_t: np.ndarray, target: float, start_s: float, tol_rad: float) -> float:
-    outside = np.flatnonzero(np.abs(theta_t - target) > tol_rad)
+TIP_REST_M_S = 3e-4
+"""``|v_tip|`` below which a settled tip counts as at rest [m/s]."""
+
+
+def _settling(
+    t: np.ndarray,
+    theta_t: np.ndarray,
+    target: float,
+    start_s: float,
+    tol_rad: float,
+    v_tip: np.ndarray | None = None,
+    v_tip_tol_m_s: float | None = None,
+) -> float:
+    bad = np.abs(theta_t - target) > tol_rad
+    if v_tip_tol_m_s is not None and v_tip is not None:
+        bad |= np.abs(v_tip) > v_tip_tol_m_s
+    outside = np.flatnonzero(bad)
     if outside.size == 0:
         return 0.0
     if outside[-1] == t.size - 1:
@@ -46,6 +65,7 @@ def move_metrics(
     result: SimulationResult,
     setpoints: Sequence[tuple[float, float]],
     tol_rad: float = SETTLING_TOL_RAD,
+    v_tip_tol_m_s: float | None = None,
 ) -> list[MoveMetrics]:
     """One ``MoveMetrics`` per set-point of ``setpoints`` (sorted ``(time_s, angle_rad)``)."""
     out = []
@@ -63,7 +83,7 @@ def move_metrics(
                 start_s=float(start),
                 target_rad=float(target),
                 switch_time_s=float(inside[0] - start) if inside.size else math.nan,
-                settling_time_s=_settling(t, theta, target, start, tol_rad),
+                settling_time_s=_settling(t, theta, target, start, tol_rad, result.v_tip[mask], v_tip_tol_m_s),
                 final_error_rad=float(theta[-1] - target),
                 peak_V_m=float(np.max(np.abs(result.V_m[mask]))),
                 peak_V_p=float(np.max(np.abs(result.V_p[mask]))),

@@ -170,6 +170,7 @@ class LiveDesigner:
     ) -> None:
         self.ident, self.plant, self.defaults, self.name = ident, plant, defaults, name
         self.physical = physical
+        self.theta_max_rad: float | None = None  # the model's set-point range (None: the default)
         self._stage1: dict[tuple[float, float], Stage1Poles] = {}
         self._locus: dict[tuple, tuple[np.ndarray, ...]] = {}
         self._truth: dict[tuple[float, int], FlexibleLinkPlant | None] = {}
@@ -295,7 +296,7 @@ class LiveDesigner:
         params = self.parameters(knobs)
         s1, first = self.stage1(params)
         locus = self.locus(knobs, params)
-        setpoints = parse_setpoints(knobs.setpoints, knobs.duration_s)
+        setpoints = parse_setpoints(knobs.setpoints, knobs.duration_s, self.theta_max_rad)
         plant = self.plant_at(knobs.payload_scale)
         stepper = self.stepper(plant, knobs.sample_time_s)
         result = simulate_compiled(plant, TwoStageController(params), setpoints, knobs.duration_s, stepper=stepper)
@@ -332,7 +333,7 @@ class LiveDesigner:
         from flexlink.sim.batch import simulate_batch
 
         params = self.parameters(knobs)
-        setpoints = parse_setpoints(knobs.setpoints, knobs.duration_s)
+        setpoints = parse_setpoints(knobs.setpoints, knobs.duration_s, self.theta_max_rad)
         all_scales = tuple(float(knobs.payload_scale * s) for s in scales)
         plants = [self.plant_at(s) for s in all_scales]
         batch = simulate_batch(

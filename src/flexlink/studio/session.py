@@ -50,4 +50,5 @@ def load_designer(model: str | Path = "paper", controller: str | Path | None = N
     name = model if isinstance(model, str) and model == "paper" else Path(model).stem
     designer = LiveDesigner(ident, plant, defaults, physical=_physical(model), name=str(name))
     designer.model_source = str(model)
+    designer.theta_max_rad = extras.limits.theta_max_rad
     return designer
