@@ -51,6 +51,18 @@ COMMANDS: dict[str, tuple[str, str, str, str]] = {
         "run the controller in real time against a rig",
     ),
     "export-c": ("flexlink.export.commands", "add_arguments", "run", "export the controller to C"),
+    "tune": (
+        "flexlink.tune.commands",
+        "add_arguments",
+        "run",
+        "optimise the two-stage controller for tip settling over payload and truth-rig variants",
+    ),
+    "compare": (
+        "flexlink.analysis.compare_commands",
+        "add_arguments",
+        "run",
+        "compare the two-stage scheme with baseline controllers (compare.md, compare.json, figures)",
+    ),
 }
 
 

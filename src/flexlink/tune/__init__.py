@@ -1,0 +1,1 @@
+"""Tuning the two-stage controller for tip settling time by brute-force simulation (``flexlink tune``)."""
