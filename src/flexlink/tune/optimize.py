@@ -23,9 +23,9 @@ from flexlink.tune.space import TuneSpace
 from flexlink.tune.variants import RobustCase
 
 DEFAULT_POPSIZE = 12
-DEFAULT_GENERATIONS = 40
+DEFAULT_GENERATIONS = 50
 DEFAULT_SIGMA0 = 0.2
-DEFAULT_DURATION_S = 6.0
+DEFAULT_DURATION_S = 10.0
 
 
 @dataclass(frozen=True)
@@ -69,6 +69,8 @@ class TuneResult:
     reference_evaluation: Evaluation
     history: list[float]
     """Best score after each generation."""
+    generation_scores: list[list[float]]
+    """Every candidate's score, generation by generation (the search's trace)."""
     n_simulations: int
     settings: TuneSettings
     case_names: tuple[str, ...]
@@ -135,6 +137,7 @@ def tune(
     if ref_score < start_score:
         best_u = space.reference_point()
     history: list[float] = []
+    trace: list[list[float]] = []
     n_sims = ref_eval.n_simulations + start_eval.n_simulations
     for gen in range(s.generations):
         pop = es.ask()
@@ -142,6 +145,7 @@ def tune(
         n_sims += ev.n_simulations
         sc = scores(ev, s.duration_s)
         es.tell(pop, sc.tolist())
+        trace.append(sc.tolist())
         k = int(np.argmin(sc))
         if sc[k] < best_score:
             best_u, best_score = np.asarray(pop[k], dtype=float), float(sc[k])
@@ -160,6 +164,7 @@ def tune(
         reference_score=ref_score,
         reference_evaluation=ref_eval,
         history=history,
+        generation_scores=trace,
         n_simulations=n_sims,
         settings=s,
         case_names=tuple(c.name for c in cases),

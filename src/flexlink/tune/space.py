@@ -13,6 +13,7 @@ parameter's range (``N`` is rounded to an integer):
 ``switch_N``                   eq. (20)'s window ``N`` [samples]
 ``switch_position_tol_rad``    the guard's motor position tolerance
 ``switch_hold_s``              how long the guard's condition must hold
+``filter_gain_i``              relative gain of band-pass ``F_i`` (one per filter; 1 = eq. 27)
 ==========================  ===========================================================
 
 Sample time, discretisation, decoupling gain and voltage limits stay those of the
@@ -62,17 +63,22 @@ DIMENSIONS: tuple[Dimension, ...] = (
     Dimension("switch_hold_s", 1e-3, 0.3),
 )
 NAMES = tuple(d.name for d in DIMENSIONS)
+FILTER_GAIN_RANGE = (0.1, 10.0)
 
 
-def scale_bandwidths(piezo: PiezoParameters, factor: float) -> PiezoParameters:
-    """Every band-pass ``sigma B s / (s^2 + B s + w^2 - B^2/4)`` with ``B -> factor B``, same centre ``w``."""
+def scale_bandwidths(piezo: PiezoParameters, factor: float, gains: tuple[float, ...] = ()) -> PiezoParameters:
+    """Every band-pass ``sigma B s / (s^2 + B s + w^2 - B^2/4)`` with ``B -> factor B``, same centre ``w``.
+
+    ``gains`` (one per filter, default 1) multiply each filter's numerator.
+    """
     filters = []
-    for num, den in piezo.filters:
+    for i, (num, den) in enumerate(piezo.filters):
         bw = den[1] / den[0]
         w2 = den[2] / den[0] + bw * bw / 4.0
         nb = factor * bw
         sign = math.copysign(1.0, num[0]) if num[0] != 0 else 1.0
-        filters.append(((sign * nb, 0.0), (1.0, nb, w2 - nb * nb / 4.0)))
+        g = gains[i] if gains else 1.0
+        filters.append(((g * sign * nb, 0.0), (1.0, nb, w2 - nb * nb / 4.0)))
     return replace(piezo, filters=tuple(filters))
 
 
@@ -85,16 +91,21 @@ class TuneSpace:
     motor_pole: float
 
     @property
+    def n_filters(self) -> int:
+        return len(self.reference.piezo.filters)
+
+    @property
     def dimensions(self) -> tuple[Dimension, ...]:
-        return DIMENSIONS
+        gains = tuple(Dimension(f"filter_gain_{i + 1}", *FILTER_GAIN_RANGE) for i in range(self.n_filters))
+        return DIMENSIONS + gains
 
     @property
     def names(self) -> tuple[str, ...]:
-        return NAMES
+        return tuple(d.name for d in self.dimensions)
 
     def values(self, u: np.ndarray) -> dict[str, float]:
         """Parameter values of the unit-cube point ``u``."""
-        return {d.name: d.value(x) for d, x in zip(DIMENSIONS, np.asarray(u, dtype=float), strict=True)}
+        return {d.name: d.value(x) for d, x in zip(self.dimensions, np.asarray(u, dtype=float), strict=True)}
 
     def reference_values(self) -> dict[str, float]:
         """The reference controller expressed in this space's parameters (clipped to the ranges)."""
@@ -112,11 +123,11 @@ class TuneSpace:
             "switch_N": float(sw.N),
             "switch_position_tol_rad": sw.position_tol_rad,
             "switch_hold_s": sw.hold_s,
-        }
+        } | {f"filter_gain_{i + 1}": 1.0 for i in range(self.n_filters)}
 
     def reference_point(self) -> np.ndarray:
         vals = self.reference_values()
-        return np.array([d.unit(vals[d.name]) for d in DIMENSIONS])
+        return np.array([d.unit(vals[d.name]) for d in self.dimensions])
 
     def parameters(self, values: dict[str, float]) -> ControllerParameters:
         """The controller of a set of parameter values."""
@@ -124,7 +135,8 @@ class TuneSpace:
         b = values["servo_dominant_pole_rad_s"]
         a = max(values["servo_fast_pole_rad_s"], MIN_POLE_RATIO * b)
         servo = servo_from_poles(self.motor_gain, self.motor_pole, a, b)
-        piezo = replace(scale_bandwidths(ref.piezo, values["filter_bandwidth_scale"]), kp=values["kp"])
+        gains = tuple(values[f"filter_gain_{i + 1}"] for i in range(self.n_filters))
+        piezo = replace(scale_bandwidths(ref.piezo, values["filter_bandwidth_scale"], gains), kp=values["kp"])
         switching = replace(
             ref.switching,
             rule="guarded",
