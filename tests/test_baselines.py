@@ -12,7 +12,7 @@ from flexlink.control.baselines import baseline_factories
 from flexlink.control.baselines.hybrid import SimultaneousHybrid
 from flexlink.control.baselines.lqg import LQGController, design_lqg
 from flexlink.control.baselines.pd import PDParameters, RigidPD
-from flexlink.control.baselines.shaping import Shaper, ShapedServo, design_shaper, link_modes
+from flexlink.control.baselines.shaping import ShapedServo, Shaper, design_shaper, link_modes
 from flexlink.control.controller import Measurement, TwoStageController
 from flexlink.control.paper import paper_controller_parameters
 

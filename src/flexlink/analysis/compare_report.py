@@ -117,7 +117,8 @@ def markdown(c: Comparison, figures: list[str]) -> str:
         d = s[n]
         lines.append(
             f"| {n} | {_num(d['worst_settling_over_moves_s'])} | {_num(d['worst_settling_over_payloads_s'])} | "
-            f"{_num(d['worst_settling_on_truth_s'])} | {_num(d['peak_V_m_over_all'])} | {_num(d['peak_V_p_over_all'])} |"
+            f"{_num(d['worst_settling_on_truth_s'])} | {_num(d['peak_V_m_over_all'])} | "
+            f"{_num(d['peak_V_p_over_all'])} |"
         )
     lines += ["", "## Findings", "", *[f"- {f}" for f in findings(c)], ""]
     lines += [f"![{f}]({f})" for f in figures]
