@@ -125,6 +125,17 @@ def markdown(c: Comparison, figures: list[str]) -> str:
     return "\n".join(lines) + "\n"
 
 
+RMS_WINDOW_S = 0.05
+
+
+def _moving_rms(x: np.ndarray, n: int) -> np.ndarray:
+    """RMS over the last ``n`` samples (fewer at the start)."""
+    c = np.concatenate([[0.0], np.cumsum(x * x)])
+    k = np.arange(1, x.size + 1)
+    lo = np.maximum(0, k - n)
+    return np.sqrt((c[k] - c[lo]) / (k - lo))
+
+
 def plot_overlay(c: Comparison, path: Path, plt) -> None:
     """Tip angle error (zoomed), tip speed and voltages of every controller on the design move."""
     fig, axes = plt.subplots(4, 1, figsize=(9, 10), sharex=True)
@@ -132,21 +143,21 @@ def plot_overlay(c: Comparison, path: Path, plt) -> None:
         target = r.reference[-1]
         axes[0].plot(r.t, r.theta_t, lw=1, label=name)
         axes[1].plot(r.t, (r.theta_t - target) * 1e3, lw=1, label=name)
-        axes[2].plot(r.t, r.v_tip * 1e3, lw=0.7, label=name)
+        axes[2].semilogy(r.t, _moving_rms(r.v_tip, round(RMS_WINDOW_S / r.sample_time_s)), lw=1, label=name)
         axes[3].plot(r.t, r.V_m, lw=1, label=f"{name}")
     axes[0].set_ylabel("theta_t [rad]")
     axes[1].axhspan(-1, 1, color="tab:green", alpha=0.15)
     axes[1].set_ylim(-10, 10)
     axes[1].set_ylabel("theta_t - theta_t* [mrad]")
-    axes[2].axhspan(-0.3, 0.3, color="tab:green", alpha=0.15)
-    axes[2].set_ylim(-5, 5)
-    axes[2].set_ylabel("v_tip [mm/s]")
+    axes[2].axhline(3e-4, color="tab:green", lw=1.5, ls="--")
+    axes[2].set_ylim(1e-5, 1.0)
+    axes[2].set_ylabel(f"v_tip RMS over {RMS_WINDOW_S * 1e3:g} ms [m/s]")
     axes[3].set_ylabel("V_m [V]")
     axes[3].set_xlabel("time [s]")
     for ax in axes:
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=7, loc="lower right", ncol=2)
-    fig.suptitle(f"{c.design_move_rad:g} rad move, nominal model (bands: settling tolerances)")
+    fig.suptitle(f"{c.design_move_rad:g} rad move, nominal model (green: settling tolerances)")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -167,6 +178,9 @@ def plot_payload(c: Comparison, path: Path, plt, duration_s: float) -> None:
     ax.axhline(duration_s, color="k", ls=":", lw=0.8)
     ax.text(ax.get_xlim()[0], duration_s, " not settled within the run", va="bottom", fontsize=8)
     ax.set_xscale("log", base=2)
+    ax.set_xticks(sorted({r.payload_factor for r in c.runs if r.case.startswith("payload")}))
+    ax.xaxis.set_major_formatter(plt.matplotlib.ticker.ScalarFormatter())
+    ax.xaxis.set_minor_formatter(plt.matplotlib.ticker.NullFormatter())
     ax.set_xlabel("payload / nominal payload")
     ax.set_ylabel("tip settling time [s]")
     ax.set_ylim(0, duration_s * 1.08)

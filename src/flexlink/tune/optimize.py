@@ -23,7 +23,7 @@ from flexlink.tune.space import TuneSpace
 from flexlink.tune.variants import RobustCase
 
 DEFAULT_POPSIZE = 12
-DEFAULT_GENERATIONS = 50
+DEFAULT_GENERATIONS = 60
 DEFAULT_SIGMA0 = 0.2
 DEFAULT_DURATION_S = 10.0
 

@@ -6,6 +6,8 @@ parameter's range (``N`` is rounded to an integer):
 ==========================  ===========================================================
 ``servo_dominant_pole_rad_s``  ``b`` of the servo's ``(s + a)^2 (s + b)^2`` (eq. 15)
 ``servo_fast_pole_rad_s``      ``a`` (kept ``>= 2 b``)
+``servo_a2_share``             share of ``a2`` kept in ``C1`` (the rest moves to ``b1`` in ``C2``)
+``servo_a1_share``             share of ``a1`` kept in ``C1`` (the rest moves to ``b0``)
 ``outer_Kc``, ``outer_lambda`` the outer loop ``C(s) = Kc (s + lambda) / s`` (eq. 17)
 ``kp``                         stage-2 gain ``K_p`` (eq. 27)
 ``filter_bandwidth_scale``     every band-pass width ``B_i`` times this factor (eq. 19)
@@ -15,6 +17,12 @@ parameter's range (``N`` is rounded to an integer):
 ``switch_hold_s``              how long the guard's condition must hold
 ``filter_gain_i``              relative gain of band-pass ``F_i`` (one per filter; 1 = eq. 27)
 ==========================  ===========================================================
+
+The two shares are the servo's second degree of freedom: ``D(s)`` (eq. 15's closed-loop
+poles) depends on ``a2 + b1`` and ``a1 + b0`` only, so moving part of ``a2``, ``a1`` from
+``C1`` to ``C2`` keeps the poles and removes the voltage kick a set-point step gives
+(``V = a2 step`` at the first sample): the reference reaches the motor through a smoother
+numerator, which excites the link's higher modes less (a prefilter inside eq. 15).
 
 Sample time, discretisation, decoupling gain and voltage limits stay those of the
 reference controller.
@@ -27,7 +35,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from flexlink.control.parameters import ControllerParameters, OuterLoopParameters, PiezoParameters
+from flexlink.control.parameters import ControllerParameters, OuterLoopParameters, PiezoParameters, ServoParameters
 from flexlink.design.servo import MIN_POLE_RATIO, fit_servo_poles, servo_from_poles
 
 
@@ -53,6 +61,8 @@ class Dimension:
 DIMENSIONS: tuple[Dimension, ...] = (
     Dimension("servo_dominant_pole_rad_s", 3.0, 40.0),
     Dimension("servo_fast_pole_rad_s", 100.0, 950.0),
+    Dimension("servo_a2_share", 0.01, 1.0),
+    Dimension("servo_a1_share", 0.01, 1.0),
     Dimension("outer_Kc", 0.05, 10.0),
     Dimension("outer_lambda", 0.2, 50.0),
     Dimension("kp", 5.0, 3000.0),
@@ -80,6 +90,18 @@ def scale_bandwidths(piezo: PiezoParameters, factor: float, gains: tuple[float, 
         g = gains[i] if gains else 1.0
         filters.append(((g * sign * nb, 0.0), (1.0, nb, w2 - nb * nb / 4.0)))
     return replace(piezo, filters=tuple(filters))
+
+
+def shift_servo(servo: ServoParameters, values: dict[str, float]) -> ServoParameters:
+    """Keep ``servo_a2_share`` of ``a2`` and ``servo_a1_share`` of ``a1`` in ``C1``; the rest goes to ``C2``."""
+    f2, f1 = values.get("servo_a2_share", 1.0), values.get("servo_a1_share", 1.0)
+    return replace(
+        servo,
+        a2=f2 * servo.a2,
+        b1=servo.b1 + (1.0 - f2) * servo.a2,
+        a1=f1 * servo.a1,
+        b0=servo.b0 + (1.0 - f1) * servo.a1,
+    )
 
 
 @dataclass(frozen=True)
@@ -115,6 +137,8 @@ class TuneSpace:
         return {
             "servo_dominant_pole_rad_s": b,
             "servo_fast_pole_rad_s": a,
+            "servo_a2_share": 1.0,
+            "servo_a1_share": 1.0,
             "outer_Kc": ref.outer.Kc,
             "outer_lambda": ref.outer.lam,
             "kp": ref.piezo.kp,
@@ -134,7 +158,7 @@ class TuneSpace:
         ref = self.reference
         b = values["servo_dominant_pole_rad_s"]
         a = max(values["servo_fast_pole_rad_s"], MIN_POLE_RATIO * b)
-        servo = servo_from_poles(self.motor_gain, self.motor_pole, a, b)
+        servo = shift_servo(servo_from_poles(self.motor_gain, self.motor_pole, a, b), values)
         gains = tuple(values[f"filter_gain_{i + 1}"] for i in range(self.n_filters))
         piezo = replace(scale_bandwidths(ref.piezo, values["filter_bandwidth_scale"], gains), kp=values["kp"])
         switching = replace(
@@ -157,4 +181,4 @@ class TuneSpace:
         return self.parameters(self.values(u))
 
 
-__all__ = ["DIMENSIONS", "NAMES", "Dimension", "TuneSpace", "scale_bandwidths"]
+__all__ = ["DIMENSIONS", "NAMES", "Dimension", "TuneSpace", "scale_bandwidths", "shift_servo"]

@@ -7,7 +7,7 @@ baseline (name -> callable), so every run starts at rest:
 * ``paper two-stage``: eqs. (22)-(27) with the guarded switch (Fig. 6);
 * ``tuned two-stage``: a controller from ``flexlink tune`` (when given);
 * ``rigid PD``: ``flexlink.control.baselines.pd``;
-* ``ZVD shaper + servo``: ``flexlink.control.baselines.shaping``;
+* ``ZVD shaper + servo``: ``flexlink.control.baselines.shaping`` (ZVD on modes 1 and 2);
 * ``LQG (motor)``, ``LQG (motor + PEA)``: ``flexlink.control.baselines.lqg``;
 * ``simultaneous hybrid``: ``flexlink.control.baselines.hybrid``.
 
@@ -45,7 +45,7 @@ def baseline_factories(
     ts = paper.sample_time_s
     V_m_max, V_p_max = paper.V_m_max, paper.V_p_max
     pd = PDParameters.rigid(ident.motor_gain, ident.motor_pole)
-    shaper = design_shaper(ident, "zvd", (1,))
+    shaper = design_shaper(ident, "zvd", (1, 2) if ident.n_modes >= 2 else (1,))
     lqg_m = design_lqg(plant, ts, use_pea=False)
     lqg_mp = design_lqg(plant, ts, use_pea=True)
     out: dict[str, Factory] = {
