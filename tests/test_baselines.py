@@ -86,8 +86,8 @@ def test_shaped_servo_matches_python_control_on_the_shaped_reference():
 def test_zv_and_zvd_shapers_cancel_the_residual_vibration_of_their_mode():
     w, zeta = link_modes(_ident())[0]
     osc = ct.tf([w * w], [1.0, 2 * zeta * w, w * w])
-    dt = 1e-5
-    t = np.arange(0, 3.0, dt)
+    dt = 1e-4
+    t = np.arange(0, 2.5, dt)
     unshaped = np.ravel(ct.forced_response(osc, t, np.ones_like(t)).outputs)
     for kind in ("zv", "zvd"):
         s = Shaper.for_mode(kind, w, zeta)

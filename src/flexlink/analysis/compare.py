@@ -2,7 +2,8 @@
 
 Per controller (``flexlink.control.baselines``) and run (a move from rest on one plant):
 
-* tip settling time (``flexlink.sim.settling``: 1 mrad and 3e-4 m/s from then on);
+* tip settling time (``flexlink.sim.settling``: 1 mrad and 3e-4 m/s from then on), and
+  the angle-only settling time (1 mrad, ``flexlink.sim.metrics.settling_time_s``);
 * overshoot: how far the tip passes the set-point, in the direction of the move [rad];
 * residual tip speed: RMS of ``v_tip`` after settling (over the last second if it never settles) [m/s];
 * peak ``|V_m|``, ``|V_p|`` [V]; saturation time: samples at a drive limit [s];
@@ -31,8 +32,9 @@ from flexlink.control.parameters import ControllerParameters
 from flexlink.model.identified import IdentifiedLink
 from flexlink.model.physical import physical_platform
 from flexlink.model.plant import FlexibleLinkPlant
+from flexlink.sim.metrics import settling_time_s as angle_settling_time_s
 from flexlink.sim.result import SimulationResult
-from flexlink.sim.settling import tip_settling_time_s
+from flexlink.sim.settling import TIP_TOL_RAD, tip_settling_time_s
 from flexlink.sim.simulator import simulate
 from flexlink.tune.variants import RobustCase, physical_of_model, robust_set
 
@@ -52,6 +54,7 @@ class RunFigures:
     payload_factor: float
     truth: bool
     settling_time_s: float
+    angle_settling_time_s: float
     overshoot_rad: float
     residual_v_tip_rms_m_s: float
     final_error_rad: float
@@ -82,6 +85,7 @@ def run_figures(
         payload_factor=case.payload_factor,
         truth=case.truth,
         settling_time_s=settle,
+        angle_settling_time_s=angle_settling_time_s(t, result.theta_t, target, 0.0, TIP_TOL_RAD),
         overshoot_rad=float(max(0.0, np.max(sign * (result.theta_t - target)))),
         residual_v_tip_rms_m_s=float(np.sqrt(np.mean(result.v_tip[after] ** 2))),
         final_error_rad=float(result.theta_t[-1] - target),

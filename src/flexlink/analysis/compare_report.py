@@ -95,14 +95,15 @@ def markdown(c: Comparison, figures: list[str]) -> str:
         "",
         "## Design move on the nominal model",
         "",
-        "| controller | settling [s] | overshoot [mrad] | residual v_tip RMS [mm/s] | peak V_m [V] | peak V_p [V] "
-        "| saturated [s] | effort V_m [V²s] | effort V_p [V²s] |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| controller | settling [s] | angle only [s] | overshoot [mrad] | residual v_tip RMS [mm/s] "
+        "| peak V_m [V] | peak V_p [V] | saturated [s] | effort V_m [V²s] | effort V_p [V²s] |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for n in c.controllers:
         d = s[n]["design_move"]
         lines.append(
-            f"| {n} | {_num(d['settling_time_s'])} | {_num(1e3 * d['overshoot_rad'])} | "
+            f"| {n} | {_num(d['settling_time_s'])} | {_num(d['angle_settling_time_s'])} | "
+            f"{_num(1e3 * d['overshoot_rad'])} | "
             f"{_num(1e3 * d['residual_v_tip_rms_m_s'])} | {_num(d['peak_V_m'])} | {_num(d['peak_V_p'])} | "
             f"{_num(d['saturation_time_s'])} | {_num(d['effort_V_m_V2_s'])} | {_num(d['effort_V_p_V2_s'])} |"
         )
