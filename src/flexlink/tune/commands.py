@@ -87,6 +87,16 @@ def run(args: argparse.Namespace) -> int:
 
     from flexlink.tune import report
 
+    for option, value, low in (
+        ("--generations", args.generations, 1),
+        ("--popsize", args.popsize, 2),
+        ("--seed", args.seed, 0),
+        ("--workers", args.workers, 1),
+    ):
+        if value < low:
+            raise ValueError(f"{option} must be an integer >= {low}, got {value}")
+    if not (args.step != 0 and abs(args.step) < 10):
+        raise ValueError(f"--step must be a non-zero move in rad (|step| < 10), got {args.step}")
     start = time.perf_counter()
     ident, extras = resolve_model(args.model)
     ref_name, reference = reference_controller(args.model, ident, extras)
