@@ -36,3 +36,9 @@ def test_tune_writes_a_controller_that_simulate_loads(tmp_path, capsys):
     sim = ["simulate", "--model", "paper", "--controller", str(out / "controller.toml"), "--duration", "2"]
     assert main([*sim, "--no-figures", "--out", str(sim_out)]) == 0
     assert (sim_out / "timeseries.csv").exists()
+
+
+def test_tune_bad_budget_is_one_line_naming_the_option(tmp_path, capsys):
+    assert main(["tune", "--popsize", "1", "--out", str(tmp_path)]) != 0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--popsize" in err[0]
