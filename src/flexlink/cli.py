@@ -69,6 +69,18 @@ COMMANDS: dict[str, tuple[str, str, str, str]] = {
         "run",
         "draw a run or experiment log (stages, voltages, log |v_tip|, lateness, faults), optionally against simulation",
     ),
+    "tune": (
+        "flexlink.tune.commands",
+        "add_arguments",
+        "run",
+        "optimise the two-stage controller for tip settling over payload and truth-rig variants",
+    ),
+    "compare": (
+        "flexlink.analysis.compare_commands",
+        "add_arguments",
+        "run",
+        "compare the two-stage scheme with baseline controllers (compare.md, compare.json, figures)",
+    ),
 }
 
 
