@@ -323,3 +323,25 @@ def test_saved_controller_reproduces_the_page_through_flexlink_simulate(page, se
             assert shown_settle == f"{settle:.3f}"
         else:
             assert shown_settle == "never settled"
+
+
+def test_tune_runs_in_the_background_and_becomes_the_start(page) -> None:
+    before = _source(page, "src_kp", "re")
+    gens = page.locator(".fl-gens input")
+    gens.fill("1")
+    gens.press("Enter")
+    page.locator(".fl-tune button").click()
+    deadline = time.monotonic() + 600
+    while "tuned:" not in _div(page, "tune-status") and time.monotonic() < deadline:
+        assert "tune:" not in _message(page), _message(page)
+        time.sleep(0.2)
+    text = _div(page, "tune-status")
+    m = re.search(r"score ([0-9.]+) s .* against ([0-9.]+) s before; (\d+) simulations", text)
+    assert m, text
+    assert float(m.group(1)) <= float(m.group(2))  # the tuner keeps the reference when nothing beats it
+    assert int(m.group(3)) > 0
+    _settle(page)
+    assert len(_table(page)) >= 1
+    if float(m.group(1)) < float(m.group(2)):
+        assert _source(page, "src_kp", "re") != before
+    _shot(page, "studio-tuned")

@@ -171,12 +171,20 @@ class LiveDesigner:
         self.ident, self.plant, self.defaults, self.name = ident, plant, defaults, name
         self.physical = physical
         self.theta_max_rad: float | None = None  # the model's set-point range (None: the default)
+        self.extras: object | None = None  # the model file's extras (config.model_file.ModelExtras)
         self._stage1: dict[tuple[float, float], Stage1Poles] = {}
         self._locus: dict[tuple, tuple[np.ndarray, ...]] = {}
         self._truth: dict[tuple[float, int], FlexibleLinkPlant | None] = {}
         self._plants: dict[float, FlexibleLinkPlant] = {}
         self._steppers: dict[tuple[int, float], object] = {}
         self._default_knobs = self.default_knobs()
+
+    def with_defaults(self, defaults: ControllerParameters) -> LiveDesigner:
+        """The same link with another starting controller (after Tune, or a loaded controller)."""
+        new = LiveDesigner(self.ident, self.plant, defaults, physical=self.physical, name=self.name)
+        new.theta_max_rad, new.extras = self.theta_max_rad, self.extras
+        new._truth, new._plants, new._steppers = self._truth, self._plants, self._steppers
+        return new
 
     # ---- knobs <-> parameters -------------------------------------------------------------
     def default_knobs(self) -> Knobs:

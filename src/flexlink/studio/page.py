@@ -222,6 +222,11 @@ class StudioPage:
             label="Save controller.toml", button_type="primary", width=140, name="save", css_classes=["fl-save"]
         )
         self.b_export = Button(label="Export C", width=140, name="export", css_classes=["fl-export"])
+        self.b_tune = Button(label="Tune (flexlink tune)", width=140, name="tune", css_classes=["fl-tune"])
+        self.w_gens = NumericInput(
+            title="generations", value=60, mode="int", low=1, high=500, width=140, name="gens", css_classes=["fl-gens"]
+        )
+        self.tune_status = Div(text="", width=300, name="tune_status", css_classes=["fl-tune-status"])
         self.message = Div(text="", width=300, name="message", css_classes=["fl-message"])
         self.status = Div(text="", width=300, name="status", css_classes=["fl-status"])
 
@@ -232,6 +237,7 @@ class StudioPage:
         self.b_reset.on_click(self.reset)
         self.b_save.on_click(self.save)
         self.b_export.on_click(self.export)
+        self.b_tune.on_click(self.start_tune)
         self.w_file.on_change("value", self._load_model)
         self.w_file.on_change("filename", self._load_model)
         self._loaded_file: tuple[str, str] | None = None
@@ -261,6 +267,8 @@ class StudioPage:
             self.w_file,
             self.w_save,
             row(self.b_save, self.b_export),
+            row(self.w_gens, self.b_tune),
+            self.tune_status,
             self.status,
             width=310,
             height=740,
@@ -536,6 +544,43 @@ class StudioPage:
             self.show_error(exc, what="export C")
             return
         self.message.text = f"<span style='color:#006400'>exported C to {html.escape(str(files.source.parent))}</span>"
+
+    def start_tune(self) -> None:
+        """Run ``flexlink tune`` from the page's controller in the background; the result becomes the start."""
+        from flexlink.studio.tuning import tune_page
+
+        try:
+            knobs = self.knobs()
+            generations = int(_number("generations", self.w_gens.value))
+            if generations < 1:
+                raise ValueError("generations: give at least 1")
+        except Exception as exc:
+            self.show_error(exc, what="tune")
+            return
+        self.b_tune.disabled = True
+        self.tune_status.text = f"tune: starting, {generations} generations ..."
+
+        def progress(gen: int, best: float) -> None:
+            text = f"tune: generation {gen}/{generations}, best tip settling {best:.3f} s"
+            self.doc.add_next_tick_callback(lambda: setattr(self.tune_status, "text", text))
+
+        future = _POOL.submit(tune_page, self.designer, knobs, generations, progress=progress)
+        future.add_done_callback(lambda fut: self.doc.add_next_tick_callback(lambda: self._tuned(fut)))
+
+    def _tuned(self, future) -> None:
+        self.b_tune.disabled = False
+        try:
+            outcome = future.result()
+        except Exception as exc:
+            self.tune_status.text = ""
+            self.show_error(exc, what="tune")
+            return
+        self.tune_status.text = (
+            f"tuned: score {outcome.best_score_s:.3f} s (tip settling over the robust set, as flexlink tune "
+            f"scores it) against {outcome.reference_score_s:.3f} s before; {outcome.n_simulations} simulations"
+        )
+        self.designer = self.designer.with_defaults(outcome.parameters)
+        self.set_knobs(replace(self.designer.default_knobs(), setpoints=self.w_sp.value))
 
     def _load_model(self, attr: str, old: object, new: object) -> None:
         """Both ``value`` and ``filename`` arrive from the browser; load once both are there."""

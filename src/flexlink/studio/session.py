@@ -51,4 +51,5 @@ def load_designer(model: str | Path = "paper", controller: str | Path | None = N
     designer = LiveDesigner(ident, plant, defaults, physical=_physical(model), name=str(name))
     designer.model_source = str(model)
     designer.theta_max_rad = extras.limits.theta_max_rad
+    designer.extras = extras
     return designer

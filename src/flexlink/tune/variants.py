@@ -79,7 +79,7 @@ def robust_set(
         cases.append(RobustCase(f"payload x{f:g}", plant, payload_factor=f))
     if truth_modes:
         for f in (1.0, *payload_factors):
-            rig = truth_rig(TruthRig(physical=phys, n_modes=int(truth_modes), tip_mass_ratio=f * mu0))
+            rig = truth_rig(TruthRig(physical=phys.replace(n_modes=int(truth_modes)), tip_mass_ratio=f * mu0))
             name = f"truth {truth_modes} modes" + ("" if f == 1.0 else f", payload x{f:g}")
             cases.append(RobustCase(name, rig.plant, rig.command_delay_samples, f, True, rig.sensors))
     return cases
