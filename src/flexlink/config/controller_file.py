@@ -60,6 +60,7 @@ _TOP_KEYS = (
     "piezo",
     "switching",
     "discrete",
+    "safety",
 )
 _DISCRETE_TOL = 1e-9
 
@@ -221,4 +222,8 @@ def load_controller_parameters(path: str | Path) -> ControllerParameters:
             values[key] = root.positive(key)
     params = _checked(root, lambda: ControllerParameters(**values), "invalid controller")
     _check_discrete(root.sub_table("discrete", required=False), params)
+    if root.has("safety"):  # checked here so that a bad [safety] table fails at load time
+        from flexlink.config.safety_file import safety_from_table
+
+        safety_from_table(root.sub_table("safety"))
     return params

@@ -2,7 +2,10 @@
 
 ``SafetyController`` turns a ``RigSample`` into the safety supervisor's ``RigReading``
 (``flexlink.control.safety``: every check, reaction and fault code is documented
-there and in ``docs/faults.md``) and its output into a ``CycleOutput``. A rig sample
+there and in ``docs/faults.md``) and its output into a ``CycleOutput``. It uses the
+host-loop variant ``flexlink.control.safety_host.HostSafetySupervisor``: a held
+reading repeats the last command without a controller step, and an implausible
+encoder jump is treated as an invalid reading. A rig sample
 that is not new is a lost packet; the loop's overrun flag is passed on as is.
 """
 
@@ -11,7 +14,8 @@ from __future__ import annotations
 from typing import NamedTuple, Protocol
 
 from flexlink.control.controller import TwoStageController
-from flexlink.control.safety import FaultCode, RigReading, SafetyConfig, SafetySupervisor
+from flexlink.control.safety import FaultCode, RigReading, SafetyConfig
+from flexlink.control.safety_host import HostSafetySupervisor
 from flexlink.runtime.rig import RigSample
 
 SAFE_V_m = 0.0
@@ -51,8 +55,14 @@ class CycleController(Protocol):
 class SafetyController:
     """``SafetySupervisor`` around a ``TwoStageController``, fed from a ``Rig``."""
 
-    def __init__(self, controller: TwoStageController, config: SafetyConfig | None = None) -> None:
-        self.safety = SafetySupervisor(controller, config)
+    def __init__(
+        self,
+        controller: TwoStageController,
+        config: SafetyConfig | None = None,
+        rate_max_rad_s: float = 20.0,
+        accel_max_rad_s2: float = 5.0e3,
+    ) -> None:
+        self.safety = HostSafetySupervisor(controller, config, rate_max_rad_s, accel_max_rad_s2)
         self.sample_time_s = controller.sample_time_s
 
     def set_reference(self, theta_t_ref_rad: float) -> None:

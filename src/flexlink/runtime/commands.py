@@ -29,45 +29,99 @@ def _add_common(parser: argparse.ArgumentParser) -> None:
     )
 
 
+def _add_key(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--key",
+        default=None,
+        metavar="FILE",
+        help="shared session key (default: $FLEXLINK_KEY_FILE or ~/.config/flexlink/rig.key; "
+        "`flexlink emulate` creates it, mode 0600)",
+    )
+
+
+def _add_safety(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--safety",
+        default=None,
+        metavar="FILE",
+        help="safety limits: a [safety] table (default: the controller file's [safety] table, else the defaults)",
+    )
+
+
 def add_emulate_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of ``flexlink emulate``."""
     parser.add_argument("--port", type=int, default=0, help="UDP port on 127.0.0.1 (0: a free port, printed)")
     parser.add_argument("--model", default="paper", help="plant: 'paper' (default) or a model file")
-    parser.add_argument("--truth", action="store_true", help="emulate the physics issue's truth rig")
+    parser.add_argument(
+        "--truth", action="store_true", help="emulate the truth rig of the model (modes, friction, sensor noise)"
+    )
     parser.add_argument("--sample-time", type=float, default=1e-3, dest="sample_time_s", help="seconds (1e-3)")
+    parser.add_argument(
+        "--controller", default=None, help="controller file the rig-side loop runs (default: the paper's)"
+    )
     parser.add_argument(
         "--hold-timeout",
         type=float,
-        default=0.05,
+        default=None,
         dest="hold_timeout_s",
-        help="seconds the drive holds the last command when commands stop, then brakes (0.05)",
+        help="seconds the drive holds the last command when commands stop, then brakes "
+        "(default: the [safety] table's hold_timeout_s, 0.05)",
     )
     parser.add_argument("--duration", type=float, default=None, dest="duration_s", help="stop after S seconds")
+    _add_key(parser)
+    _add_safety(parser)
     _add_common(parser)
 
 
 def load_plant(model: str, truth: bool = False) -> tuple[FlexibleLinkPlant, SensorModel | None]:
-    """The emulated plant and its sensor model: a model file or built-in name, or the truth rig.
+    """The emulated plant and its sensor model: a model file or built-in name, or its truth rig.
 
-    The truth rig (``flexlink.model.truth``: 10 modes, friction, sensor noise and
-    quantisation) is emulated without its modelled computation delay: over UDP the loop's
-    real delay takes its place.
+    The truth rig (``flexlink.model.truth``: the model's modes plus unmodelled ones,
+    friction, sensor noise and quantisation) is emulated without its modelled
+    computation delay: over UDP the loop's real delay takes its place.
     """
-    if truth:
-        if model != "paper":
-            raise ValueError("--truth emulates the paper's truth rig; leave out --model")
-        from flexlink.model.truth import truth_rig
-
-        setup = truth_rig()
-        return setup.plant, setup.sensors
     from flexlink.config.model_file import plant_from_model, resolve_model
 
+    if truth:
+        from flexlink.runtime.truth_plant import truth_plant
+
+        return truth_plant(model)
     return plant_from_model(*resolve_model(model)), None
+
+
+def load_safety(safety_path: str | None, controller_path: str | None):
+    """``SafetySettings`` from ``--safety FILE``, else the controller file's ``[safety]`` table."""
+    from flexlink.config.safety_file import SafetySettings, load_safety_settings
+
+    if safety_path is not None:
+        return load_safety_settings(safety_path)
+    if controller_path is not None:
+        return load_safety_settings(controller_path)
+    return SafetySettings()
+
+
+def _key(path: str | None, create: bool) -> bytes:
+    from flexlink.runtime.keys import default_key_path, load_key, load_or_create_key
+
+    key_path = path if path is not None else default_key_path()
+    if not create:
+        return load_key(key_path)
+    key, created = load_or_create_key(key_path)
+    if created:
+        print(f"flexlink emulate: created the session key {key_path} (mode 0600)", flush=True)
+    return key
+
+
+def _controller_label(path: str | None, params: ControllerParameters) -> str:
+    from pathlib import Path
+
+    return Path(path).name if path else "paper controller"
 
 
 def run_emulate(args: argparse.Namespace) -> int:
     """``flexlink emulate``: serve the plant on udp://127.0.0.1:PORT until SIGTERM/SIGINT."""
     from flexlink.runtime.emulator import Emulator
+    from flexlink.runtime.rig_loop import RigLoop
     from flexlink.runtime.timing import reduce_timer_slack, set_realtime_priority
 
     if not 0 <= args.port < 65536:
@@ -75,14 +129,28 @@ def run_emulate(args: argparse.Namespace) -> int:
     if args.duration_s is not None and not args.duration_s > 0:
         raise ValueError(f"--duration must be a positive number of seconds, got {args.duration_s}")
     plant, sensors = load_plant(args.model, args.truth)
-    emulator = Emulator(plant, args.sample_time_s, args.port, sensors=sensors, hold_timeout_s=args.hold_timeout_s)
+    params = load_controller(args.controller)
+    settings = load_safety(args.safety, args.controller)
+    hold = settings.hold_timeout_s if args.hold_timeout_s is None else args.hold_timeout_s
+    label = _controller_label(args.controller, params)
+    key = _key(args.key, create=True)
+
+    def rig_loop() -> RigLoop:
+        return RigLoop(params, settings.config, label)
+
+    rig_loop_ok = math.isclose(params.sample_time_s, args.sample_time_s, rel_tol=1e-9)
+    emulator = Emulator(
+        plant, args.sample_time_s, args.port, sensors=sensors, hold_timeout_s=hold, key=key,
+        session_timeout_s=settings.session_timeout_s, rig_loop=rig_loop if rig_loop_ok else None,
+    )  # fmt: skip
     try:
         set_realtime_priority(args.rt_priority)
         reduce_timer_slack()
         emulator.install_signal_handlers()
         host, port = emulator.address
         print(
-            f"flexlink emulate: {plant.name} plant at {1 / emulator.sample_time_s:g} Hz on udp://{host}:{port}",
+            f"flexlink emulate: {plant.name} plant at {1 / emulator.sample_time_s:g} Hz on udp://{host}:{port}"
+            + (f", rig-side loop: {label}" if rig_loop_ok else ", host-side loops only"),
             flush=True,
         )
         report = emulator.serve(args.duration_s)
@@ -101,11 +169,19 @@ def add_run_arguments(parser: argparse.ArgumentParser) -> None:
         default="0.5",
         help="tip set-point in rad (0.5), or time:angle pairs such as 0:0.5,10:0 (s:rad)",
     )
-    parser.add_argument("--duration", type=float, default=8.0, dest="duration_s", help="seconds (8)")
+    parser.add_argument("--duration", type=float, default=None, dest="duration_s",
+                        help="seconds (default: 8 s after the last set-point)")  # fmt: skip
+    parser.add_argument(
+        "--loop",
+        choices=["rig", "host"],
+        default=None,
+        help="rig: the rig runs the 1 kHz loop, the host streams set-points (default for udp://); "
+        "host: the host runs the loop and sends a command per sample (the only choice for --rig sim)",
+    )
     parser.add_argument("--log", default=None, help="write the experiment log (Arrow IPC stream) to FILE")
     parser.add_argument("--flush-interval", type=float, default=0.1, dest="flush_interval_s", help="log, s (0.1)")
     parser.add_argument(
-        "--overrun", choices=[p.value for p in OverrunPolicy], default="skip", help="overrun policy (skip)"
+        "--overrun", choices=[p.value for p in OverrunPolicy], default="skip", help="host loop: overrun policy (skip)"
     )
     parser.add_argument("--model", default="paper", help="plant of --rig sim: 'paper' or a model file")
     parser.add_argument("--fast", action="store_true", help="--rig sim only: as fast as possible, not real time")
@@ -117,6 +193,8 @@ def add_run_arguments(parser: argparse.ArgumentParser) -> None:
         help="live status line (default: when stderr is a terminal)",
     )
     parser.add_argument("--allow-remote", action="store_true", help="allow a non-loopback rig address")
+    _add_key(parser)
+    _add_safety(parser)
     _add_common(parser)
 
 
@@ -149,17 +227,77 @@ def load_controller(path: str | None) -> ControllerParameters:
     return load_controller_parameters(path)
 
 
-def run_run(args: argparse.Namespace) -> int:
-    """``flexlink run``: the controller against a rig in real time; prints the run's report."""
-    from flexlink.runtime.adapters import SafetyController
-    from flexlink.runtime.status import StatusLine
-    from flexlink.runtime.timing import RealTimeClock, VirtualClock, set_realtime_priority
+def _open_log(args: argparse.Namespace, columns, meta: dict[str, str]):
+    if not args.log:
+        return None
+    try:
+        from flexlink.runtime.log import ExperimentLog
+    except ImportError:
+        raise ValueError("--log needs pyarrow: pip install pyarrow (or flexlink[sweep])") from None
+    if not (math.isfinite(args.flush_interval_s) and args.flush_interval_s > 0):
+        raise ValueError(f"--flush-interval must be a positive number of seconds, got {args.flush_interval_s}")
+    return ExperimentLog(args.log, columns, args.flush_interval_s, metadata=meta)
 
-    setpoints = parse_setpoints(args.setpoints)
-    params = load_controller(args.controller)
-    ts = params.sample_time_s
+
+def _duration(args: argparse.Namespace, setpoints: SetPoints) -> float:
+    if args.duration_s is None:
+        from flexlink.sim.simulator import normalise_setpoints
+
+        return normalise_setpoints(setpoints)[-1][0] + 8.0
     if not (math.isfinite(args.duration_s) and args.duration_s > 0):
         raise ValueError(f"--duration must be a positive number of seconds, got {args.duration_s}")
+    return float(args.duration_s)
+
+
+def run_run(args: argparse.Namespace) -> int:
+    """``flexlink run``: the controller against a rig in real time; prints the run's report."""
+    from flexlink.runtime.status import StatusLine
+    from flexlink.runtime.timing import set_realtime_priority
+
+    setpoints = parse_setpoints(args.setpoints)
+    duration_s = _duration(args, setpoints)
+    params = load_controller(args.controller)
+    settings = load_safety(args.safety, args.controller)
+    loop = args.loop or ("host" if args.rig == "sim" else "rig")
+    if args.rig == "sim" and loop == "rig":
+        raise ValueError("--loop rig needs a rig that runs the loop (udp://...); --rig sim runs --loop host")
+    status = StatusLine() if StatusLine.wanted(args.status) else None
+    label = _controller_label(args.controller, params)
+    if loop == "rig":
+        if not args.rig.startswith("udp://"):
+            raise ValueError(f"--rig must be sim or udp://127.0.0.1:PORT, got {args.rig!r}")
+        if args.fast:
+            raise ValueError("--fast works with --rig sim only: a UDP rig runs in real time")
+        from flexlink.runtime.addresses import parse_udp_url
+        from flexlink.runtime.remote import REMOTE_LOG_COLUMNS, run_remote
+        from flexlink.runtime.udp_rig import UdpSession
+
+        link = UdpSession(*parse_udp_url(args.rig, args.allow_remote), key=_key(args.key, create=False))
+        meta = {"flexlink.rig": args.rig, "flexlink.loop": "rig", "flexlink.setpoints": args.setpoints,
+                "flexlink.sample_time_s": repr(params.sample_time_s)}  # fmt: skip
+        log = _open_log(args, REMOTE_LOG_COLUMNS, meta)
+        print(f"flexlink run: set-points to the rig-side loop on {args.rig} for {duration_s:g} s", flush=True)
+        try:
+            set_realtime_priority(args.rt_priority)
+            report = run_remote(link, params.sample_time_s, setpoints, duration_s, log, status,
+                                decimation=settings.telemetry_decimation)  # fmt: skip
+        except ConnectionError as exc:
+            raise ValueError(str(exc)) from None
+        finally:
+            if log is not None and not log.closed:
+                log.close()
+        print(report.format(), flush=True)
+        if log is not None:
+            print(f"log: {args.log} ({log.rows_written} rows)", flush=True)
+        return 0 if report.ok else 1
+    return _run_host_loop(args, params, settings, setpoints, duration_s, status, label)
+
+
+def _run_host_loop(args, params, settings, setpoints, duration_s, status, label) -> int:
+    from flexlink.runtime.adapters import SafetyController
+    from flexlink.runtime.timing import RealTimeClock, VirtualClock, set_realtime_priority
+
+    ts = params.sample_time_s
     if args.rig == "sim":
         from flexlink.runtime.sim_rig import SimRig
 
@@ -171,31 +309,23 @@ def run_run(args: argparse.Namespace) -> int:
 
         if args.fast:
             raise ValueError("--fast works with --rig sim only: a UDP rig runs in real time")
-        rig = UdpRig(*parse_udp_url(args.rig, args.allow_remote), sample_time_s=ts)
+        rig = UdpRig(*parse_udp_url(args.rig, args.allow_remote), sample_time_s=ts, key=_key(args.key, create=False))
     else:
         raise ValueError(f"--rig must be sim or udp://127.0.0.1:PORT, got {args.rig!r}")
-    controller = SafetyController(TwoStageController(params))
+    controller = SafetyController(
+        TwoStageController(params), settings.config, settings.theta_m_rate_max_rad_s, settings.theta_m_accel_max_rad_s2
+    )
     clock = VirtualClock() if args.fast else RealTimeClock(spin_s=args.spin_us * 1e-6)
-    status = StatusLine() if StatusLine.wanted(args.status) else None
-    log = None
-    if args.log:
-        try:
-            from flexlink.runtime.log import ExperimentLog
-        except ImportError:
-            raise ValueError("--log needs pyarrow: pip install pyarrow (or flexlink[sweep])") from None
-        meta = {
-            "flexlink.rig": rig.describe(),
-            "flexlink.sample_time_s": repr(ts),
-            "flexlink.setpoints": args.setpoints,
-        }
-        log = ExperimentLog(args.log, LOG_COLUMNS, args.flush_interval_s, metadata=meta)
+    meta = {"flexlink.rig": rig.describe(), "flexlink.loop": "host", "flexlink.sample_time_s": repr(ts),
+            "flexlink.setpoints": args.setpoints, "flexlink.controller": label}  # fmt: skip
+    log = _open_log(args, LOG_COLUMNS, meta)
     print(
-        f"flexlink run: safety-supervised two-stage controller on {rig.describe()} for {args.duration_s:g} s",
+        f"flexlink run: safety-supervised two-stage controller ({label}) on {rig.describe()} for {duration_s:g} s",
         flush=True,
     )
     try:
         set_realtime_priority(args.rt_priority)
-        report = run_loop(rig, controller, setpoints, args.duration_s, clock, args.overrun, log, status)
+        report = run_loop(rig, controller, setpoints, duration_s, clock, args.overrun, log, status, label=label)
     except ConnectionError as exc:
         raise ValueError(str(exc)) from None
     finally:
@@ -204,7 +334,7 @@ def run_run(args: argparse.Namespace) -> int:
     print(report.format(), flush=True)
     if args.log:
         print(f"log: {args.log} ({log.rows_written} rows)", flush=True)
-    return 1 if report.fault or report.interrupted else 0
+    return 1 if report.fault or report.interrupted or report.safe_stops else 0
 
 
 def run_parsed(

@@ -37,6 +37,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from flexlink.control.safety_policy import Reaction
 from flexlink.control.supervisor import Stage
 from flexlink.runtime.adapters import SAFE_BRAKE, CycleController, SAFE_V_m, SAFE_V_p
 from flexlink.runtime.rig import Rig
@@ -61,10 +62,10 @@ LOG_COLUMNS: list[tuple[str, type]] = [
     ("lateness_s", np.float64),
     ("exec_s", np.float64),
     ("overrun", np.bool_),
-    ("skipped", np.int32),
+    ("skipped", np.int64),
     ("rig_seq", np.int64),
     ("fresh", np.bool_),
-    ("lost", np.int32),
+    ("lost", np.int64),
     ("theta_m_rad", np.float64),
     ("theta_m_valid", np.bool_),
     ("theta_m_age_s", np.float64),
@@ -109,6 +110,16 @@ class LoopReport:
     final_v_tip_m_s: float = math.nan
     lost_samples: int = 0
     stale_reads: int = 0
+    safe_stops: int = 0
+    """Safe stops (a move aborted, the rig braked): the run did not do what was asked."""
+    controller: str = ""
+    """The controller that ran (file and model name)."""
+    host_rejected: dict[str, int] = field(default_factory=dict)
+    """Datagrams this side rejected, by reason (UDP rigs)."""
+    rig_rejected: int = -1
+    """Datagrams the rig rejected (its own counter; -1: the rig does not report one)."""
+    readback_mismatches: int = -1
+    """Samples whose applied voltages differed from the command sent (-1: no readback)."""
 
     def summary(self) -> dict[str, object]:
         return {
@@ -126,21 +137,34 @@ class LoopReport:
             "final_v_tip_m_s": self.final_v_tip_m_s,
             "lost_samples": self.lost_samples,
             "stale_reads": self.stale_reads,
+            "safe_stops": self.safe_stops,
+            "controller": self.controller,
+            "host_rejected": self.host_rejected,
+            "rig_rejected": self.rig_rejected,
+            "readback_mismatches": self.readback_mismatches,
         }
 
     def format(self) -> str:
         stages = " -> ".join(Stage(s).name for s in self.stages) or "none"
         switch = self.switch_time_s
         lines = [
-            f"rig {self.rig}: {self.duration_s:.3f} s at {1 / self.sample_time_s:g} Hz",
+            f"rig {self.rig} (host-side loop{', controller ' + self.controller if self.controller else ''}): "
+            f"{self.duration_s:.3f} s at {1 / self.sample_time_s:g} Hz",
             f"stages: {stages}" + (f" (switch at {switch:.3f} s)" if math.isfinite(switch) else ""),
             f"final theta_m {self.final_theta_m_rad:.5f} rad, v_tip {self.final_v_tip_m_s:.2e} m/s",
             f"rig samples lost {self.lost_samples}, stale reads {self.stale_reads}",
+            "rejected datagrams: host "
+            + (", ".join(f"{k} {v}" for k, v in sorted(self.host_rejected.items())) or "none")
+            + (f"; rig {self.rig_rejected}" if self.rig_rejected >= 0 else ""),
             "safety events (cycles): " + (", ".join(f"{k} {v}" for k, v in sorted(self.events.items())) or "none"),
             self.stats.format(),
         ]
+        if self.readback_mismatches >= 0:
+            lines.append(f"applied-voltage readback mismatches {self.readback_mismatches}")
         if self.fault:
             lines.append(f"FAULT {self.fault} ({self.fault_name}): the rig was left in its safe state")
+        if self.safe_stops:
+            lines.append(f"{self.safe_stops} safe stop(s): a move was aborted and the rig braked")
         if self.interrupted:
             lines.append("interrupted: the rig was left in its safe state")
         return "\n".join(lines)
@@ -156,6 +180,7 @@ def run_loop(
     log: ExperimentLog | None = None,
     status: StatusLine | None = None,
     fault_hold_s: float = 0.1,
+    label: str = "",
 ) -> LoopReport:
     """Run ``controller`` against ``rig`` for ``duration_s`` (see the module docstring)."""
     if not (math.isfinite(duration_s) and duration_s > 0):
@@ -170,6 +195,7 @@ def run_loop(
     lateness = np.zeros(n_cycles)
     exec_time = np.zeros(n_cycles)
     report = LoopReport(TimingStats.from_samples(lateness[:0], exec_time[:0], 0, 0), rig.describe(), ts, duration_s)
+    report.controller = label
     monotonic = time.monotonic
     row = 0
     overruns = skipped_total = 0
@@ -226,6 +252,8 @@ def run_loop(
             report.final_theta_m_rad, report.final_v_tip_m_s = sample.theta_m.value, sample.v_tip.value
             if out.fault:
                 events[out.fault] = events.get(out.fault, 0) + 1
+            if out.reaction == Reaction.SAFE_STOP:
+                report.safe_stops += 1
             row += 1
             skipped = 0
             late_flag = overran
@@ -267,6 +295,9 @@ def run_loop(
             status.finish()
     report.stats = TimingStats.from_samples(lateness[:row], exec_time[:row], overruns, skipped_total)
     report.events = {controller.fault_name(code): n for code, n in sorted(events.items())}
+    report.host_rejected = dict(getattr(rig, "rejected", {}))
+    report.rig_rejected = int(getattr(rig, "rig_rejected", -1))
+    report.readback_mismatches = int(getattr(rig, "readback_mismatches", -1))
     if report.fault:
         report.fault_name = controller.fault_name(report.fault)
     if log is not None:
