@@ -229,7 +229,7 @@ def test_cli_run_sim_fast_prints_the_statistics(capsys, tmp_path):
         (["run", "--rig", "sim", "--duration", "-1"], "--duration"),
         (["run", "--rig", "udp://127.0.0.1:5005", "--fast"], "--fast"),
         (["emulate", "--port", "70000"], "--port"),
-        (["emulate", "--truth", "--model", "other.toml"], "--truth"),
+        (["emulate", "--truth", "--model", "other.toml"], "other.toml: no such file"),
     ],
 )
 def test_cli_errors_are_one_line_messages(argv, message, capsys):

@@ -239,7 +239,10 @@ def run_remote(
     report.host_rejected = dict(link.rejected)
     report.rig_rejected = last.rejected
     if report.fault:
-        report.fault_name = FaultCode(report.fault).name.lower() if report.fault in FaultCode else str(report.fault)
+        try:
+            report.fault_name = FaultCode(report.fault).name.lower()
+        except ValueError:
+            report.fault_name = str(report.fault)
     if log is not None:
         log.close(report.summary())
     return report
