@@ -35,12 +35,12 @@ def test_command_layout_matches_the_documented_bytes():
 
 def test_sensor_layout_matches_the_documented_bytes():
     values = (1e-3, 12.5, 0.1, 12.499, -0.02, 12.4995, 3e-3, 12.4999, 1.5, -20.0, 0.75)
-    payload = struct.pack("<11dQQIBBH", *values, 99, 3, 0b101, 2, 1, 9)
+    payload = struct.pack("<11dQQIBBBH", *values, 99, 3, 0b101, 2, 0b110, 1, 9)
     data = _datagram(3, 0b1101101, 5, 2**40, payload)
     p = pk.decode(data, KEY, NC, NR)
-    assert isinstance(p, pk.SensorPacket) and len(data) == 152
+    assert isinstance(p, pk.SensorPacket) and len(data) == 153
     assert (p.session, p.seq, p.command_seq, p.rejected, p.rig_fault) == (5, 2**40, 99, 3, 0b101)
-    assert (p.stage, p.reaction, p.fault, p.current_A) == (2, 1, 9, 0.75)
+    assert (p.stage, p.stages_seen, p.reaction, p.fault, p.current_A) == (2, 0b110, 1, 9, 0.75)
     assert p.flags & pk.SensorFlag.ARMED and p.flags & pk.SensorFlag.ESTOP
     assert not p.flags & pk.SensorFlag.GAMMA_COUP_VALID
     assert pk.encode(p, KEY, NC, NR) == data
@@ -112,7 +112,7 @@ def _fuzz_datagrams(n, seed):
     for i in range(n):
         mode = i % 3
         if mode == 0:
-            yield rng.bytes(int(rng.choice([0, 1, 39, 40, 72, 152, int(rng.integers(0, 600))])))
+            yield rng.bytes(int(rng.choice([0, 1, 39, 40, 72, 153, int(rng.integers(0, 600))])))
         else:
             kind = kinds[int(rng.integers(len(kinds)))]
             payload = rng.bytes(pk.PAYLOAD[kind].size)

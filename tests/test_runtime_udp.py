@@ -363,7 +363,7 @@ def test_sigkill_of_flexlink_run_leaves_a_readable_log_and_a_free_rig(emulator, 
 def test_rig_side_loop_completes_a_move_and_a_host_loop_still_connects(emulator, key):
     _, port = emulator
     link = UdpSession("127.0.0.1", port, key)
-    report = run_remote(link, 1e-3, 0.5, 7.0, decimation=10)
+    report = run_remote(link, 1e-3, 0.5, 9.0, decimation=10)
     assert report.moves == 1 and report.moves_completed == 1, report.format()
     assert report.ok and report.controller == "paper controller"
     rig = UdpRig("127.0.0.1", port, key=key, phase_samples=5)

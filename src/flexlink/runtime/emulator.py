@@ -21,7 +21,8 @@ Run it with ``flexlink emulate --port P`` or ``python -m flexlink.runtime.emulat
 - **Loop modes.** ``HOST``: the host sends a ``COMMAND`` per sample. ``RIG``: the
   controller and its safety supervisor run here every sample (``rig_loop.RigLoop``),
   the host streams ``SETPOINT`` packets (which also keep the session alive) and gets
-  a ``SENSORS`` packet every ``decimation`` samples and at every stage change.
+  a ``SENSORS`` packet every ``decimation`` samples and at every stage change (each
+  carries the stages visited and the worst reaction since the previous one).
 
 SIGTERM or SIGINT stops it cleanly; it then prints its own counters.
 """
@@ -139,6 +140,7 @@ class Emulator:
         self._t0 = 0.0
         self._last_cmd_seq = 0
         self._stage = self._fault = self._reaction = 0
+        self._stages_seen = 0  # stages of the rig-side loop since the last telemetry packet (bit mask)
         self._telemetry_k = -1
         self._button_pressed = False
         self._button_reset = False
@@ -295,7 +297,9 @@ class Emulator:
             m = rp.measure()
             t_k = self._t0 + rp.k * self.sample_time_s
             out = self.loop.step(m, t_k)
-            self._stage, self._fault, self._reaction = out.stage, out.fault, out.reaction
+            self._stage, self._fault = out.stage, out.fault
+            self._reaction = max(self._reaction, out.reaction)  # the worst since the last telemetry packet
+            self._stages_seen |= 1 << out.stage
             if out.fault and out.stage == self.loop.fault_stage:
                 drive.latch(pk.RigFault.LOOP_FAULT)
             applied = (out.V_m, out.V_p, out.brake) if drive.armed else SAFE
@@ -333,9 +337,10 @@ class Emulator:
         packet = pk.SensorPacket(
             s.session, rp.k, self.sample_time_s, send_time, m.theta_m, t_k, m.gamma_coup, t_k, m.v_tip, t_k,
             V_m, V_p, math.nan, self._last_cmd_seq if s.mode == pk.LoopMode.HOST else s.last_seq,
-            sum(self.report.rejected.values()), int(drive.faults), self._stage, self._reaction, self._fault,
-            pk.SensorFlag(flags),
+            sum(self.report.rejected.values()), int(drive.faults), self._stage, self._stages_seen, self._reaction,
+            self._fault, pk.SensorFlag(flags),
         )  # fmt: skip
+        self._stages_seen = self._reaction = 0
         drive.sent(rp.k, send_time)
         self._sendto(pk.encode(packet, self.key, s.nonce_c, s.nonce_r), s.address)
 

@@ -190,10 +190,28 @@ def _sensor_scenarios(s: str) -> list[Scenario]:
     ]
 
 
+_RIG_SENSOR_SCENARIOS: list[Scenario] = [
+    Scenario("theta_m glitch 0.05 rad", lambda k, ts: [fl.Spike(sensor="theta_m", start=k, size=0.05)]),
+    Scenario(
+        "gamma_coup saturated at 0.05 N m", lambda k, ts: [fl.Saturated(sensor="gamma_coup", start=k, limit=0.05)]
+    ),
+    Scenario(
+        "gamma_coup spikes 20 N m",
+        lambda k, ts: [fl.Spike(sensor="gamma_coup", start=k, size=20.0, every=25)],
+        _all(_S.GAMMA_COUP_INVALID),
+    ),
+    Scenario(
+        "gamma_coup cable break",
+        lambda k, ts: [fl.CableBreak(sensor="gamma_coup", start=k, rail=12.0)],
+        _all(_S.GAMMA_COUP_INVALID),
+    ),
+]
+
 SCENARIOS: list[Scenario] = [
     *_sensor_scenarios("theta_m"),
     *_sensor_scenarios("gamma_coup"),
     *_sensor_scenarios("v_tip"),
+    *_RIG_SENSOR_SCENARIOS,
     Scenario("V_m saturated at 0.3 V", lambda k, ts: [fl.ActuatorSaturation(channel="V_m", start=k, limit=0.3)]),
     Scenario(
         "V_m stuck",

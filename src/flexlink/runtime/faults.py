@@ -16,6 +16,8 @@ Sensor faults (``sensor`` is ``"theta_m"``, ``"gamma_coup"`` or ``"v_tip"``):
 - ``Delayed``: value, timestamp and flag of ``delay`` samples ago.
 - ``Intermittent``: each sample is dropped (as ``Off``) with ``probability``.
 - ``Offset``, ``Drift``: ``offset`` added, or ``rate_per_s * (k - start) * sample_time_s``.
+- ``Spike``: ``size`` added on one sample (or every ``every``-th): a glitch.
+- ``Saturated``: the value clipped at +/- ``limit``; ``CableBreak``: the value at ``rail``.
 
 Link faults: ``EStop``, ``PacketLoss`` (no new packet: every sensor frozen, flag
 ``packet_lost``), ``Overrun`` (flag every ``every``-th sample), ``ResetButton``.
@@ -198,6 +200,38 @@ class Drift(SensorFault):
 
     def corrupt(self, k: int, true: Triple, last: Triple) -> Triple:
         return (true[0] + self.rate_per_s * (k - self.start) * self.sample_time_s, true[1], true[2])
+
+
+@dataclass(kw_only=True)
+class Spike(SensorFault):
+    """A single-sample glitch (or one every ``every`` samples): ``size`` added, flagged valid."""
+
+    size: float = 0.0
+    every: int = 0
+
+    def corrupt(self, k: int, true: Triple, last: Triple) -> Triple:
+        hit = k == self.start if self.every <= 0 else (k - self.start) % self.every == 0
+        return (true[0] + self.size, true[1], true[2]) if hit else true
+
+
+@dataclass(kw_only=True)
+class Saturated(SensorFault):
+    """The sensor's amplifier clips at +/- ``limit`` (the reading still flagged valid)."""
+
+    limit: float = 0.0
+
+    def corrupt(self, k: int, true: Triple, last: Triple) -> Triple:
+        return (min(max(true[0], -self.limit), self.limit), true[1], true[2])
+
+
+@dataclass(kw_only=True)
+class CableBreak(SensorFault):
+    """An open bridge or cable: the reading sits at the amplifier's rail ``rail``, flagged valid."""
+
+    rail: float = 0.0
+
+    def corrupt(self, k: int, true: Triple, last: Triple) -> Triple:
+        return (self.rail, true[1], true[2])
 
 
 @dataclass(kw_only=True)

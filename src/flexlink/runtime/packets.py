@@ -22,12 +22,13 @@ Kinds (``Kind``) and payloads:
 - ``COMMAND`` (controller -> rig, 72 bytes): ``<Qddd`` sensor_ack (rig seq the
   command was computed from), V_m [V], V_p [V], vibrometer aim [rad]. Flags: bit 0
   brake, bit 1 e-stop. ``seq`` counts the controller's packets of the session from 1.
-- ``SENSORS`` (rig -> controller, 152 bytes): ``<11dQQIBBH`` sample time [s], send time
+- ``SENSORS`` (rig -> controller, 153 bytes): ``<11dQQIBBBH`` sample time [s], send time
   [s, rig clock], theta_m [rad], its sample time, Gamma_coup [N m], its sample time,
   v_tip [m/s], its sample time, applied V_m [V], applied V_p [V], motor current [A]
   (NaN if the rig has no current sensor), seq of the last applied controller packet,
-  count of rejected datagrams, ``RigFault`` bits, stage, reaction and fault code of the
-  rig-side loop (0 for a host-side loop). Flags: ``SensorFlag``. ``seq`` is the rig's
+  count of rejected datagrams, ``RigFault`` bits, and of the rig-side loop (0 for a
+  host-side loop): its stage, the stages it visited since the previous SENSORS packet
+  (bit ``1 << stage``), the worst reaction since then and its fault code. Flags: ``SensorFlag``. ``seq`` is the rig's
   sample number.
 - ``ARM`` (controller -> rig, 40 bytes): empty payload; flag bit 0 set arms, clear
   disarms.
@@ -123,7 +124,7 @@ PAYLOAD = {
     Kind.HELLO: struct.Struct("<16sdII"),
     Kind.WELCOME: struct.Struct(f"<16sdI{NAME_SIZE}s"),
     Kind.COMMAND: struct.Struct("<Qddd"),
-    Kind.SENSORS: struct.Struct("<11dQQIBBH"),
+    Kind.SENSORS: struct.Struct("<11dQQIBBBH"),
     Kind.ARM: struct.Struct("<"),
     Kind.SETPOINT: struct.Struct("<dQ"),
     Kind.BYE: struct.Struct("<"),
@@ -211,6 +212,7 @@ class SensorPacket:
     rejected: int
     rig_fault: int
     stage: int
+    stages_seen: int
     reaction: int
     fault: int
     flags: SensorFlag
@@ -248,7 +250,8 @@ def encode(packet: Packet, key: bytes, nonce_c: bytes = ZERO_NONCE, nonce_r: byt
         payload = PAYLOAD[Kind.SENSORS].pack(
             p.sample_time_s, p.send_time_s, p.theta_m, p.theta_m_time_s, p.gamma_coup, p.gamma_coup_time_s,
             p.v_tip, p.v_tip_time_s, p.V_m_applied, p.V_p_applied, p.current_A, _u64(p.command_seq),
-            _u64(p.rejected), p.rig_fault & 0xFFFFFFFF, p.stage & 0xFF, p.reaction & 0xFF, p.fault & 0xFFFF,
+            _u64(p.rejected), p.rig_fault & 0xFFFFFFFF, p.stage & 0xFF, p.stages_seen & 0xFF, p.reaction & 0xFF,
+            p.fault & 0xFFFF,
         )  # fmt: skip
         return _frame(Kind.SENSORS, int(p.flags), p.session, p.seq, payload, key, nonce_c, nonce_r)
     if isinstance(packet, Hello):

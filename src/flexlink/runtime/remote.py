@@ -144,6 +144,19 @@ class _Moves:
             self.seen = set()
 
 
+def _visited(p: pk.SensorPacket, previous: int) -> list[int]:
+    """Stages entered since the previous telemetry packet, in lifecycle order, the current one last.
+
+    A stage shorter than the telemetry interval (the brake, when the rig is late) shows
+    only in ``stages_seen``. A stage below the previous one belongs to a new move.
+    """
+    seen = [s for s in Stage if p.stages_seen >> s & 1 and s not in (previous, p.stage)]
+    order = [int(s) for s in seen if s > previous] + [int(s) for s in seen if s < previous]
+    if p.stage != previous or order:
+        order.append(int(p.stage))
+    return order
+
+
 def run_remote(
     link: UdpSession,
     sample_time_s: float,
@@ -199,9 +212,9 @@ def run_remote(
                 report.max_gap_s = max(report.max_gap_s, arrival - last_arrival)
                 last_arrival, last = arrival, p
                 report.telemetry_received += 1
-                if not report.stages or report.stages[-1] != p.stage:
-                    report.stages.append(p.stage)
-                    moves.stage(p.stage)
+                for stage in _visited(p, report.stages[-1] if report.stages else -1):
+                    report.stages.append(stage)
+                    moves.stage(stage)
                 if p.reaction == Reaction.SAFE_STOP:
                     report.safe_stops += 1
                 armed = bool(p.flags & pk.SensorFlag.ARMED)
