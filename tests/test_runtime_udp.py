@@ -6,6 +6,7 @@ import os
 import re
 import secrets
 import select
+import shutil
 import signal
 import socket
 import subprocess
@@ -44,10 +45,15 @@ def emulator(key_file, tmp_path_factory):
            "--safety", str(safety)]  # fmt: skip
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
-        ready, _, _ = select.select([proc.stdout], [], [], 60.0)
-        line = proc.stdout.readline() if ready else ""
-        match = re.search(r"udp://127\.0\.0\.1:(\d+)", line)
-        assert match, f"emulator did not start: {line!r}"
+        lines = []
+        for _ in range(3):  # a line about the C loop may come first
+            ready, _, _ = select.select([proc.stdout], [], [], 90.0)
+            lines.append(proc.stdout.readline() if ready else "")
+            match = re.search(r"udp://127\.0\.0\.1:(\d+)", lines[-1])
+            if match:
+                break
+        assert match, f"emulator did not start: {lines!r}"
+        assert "(exported C)" in lines[-1] or shutil.which("cc") is None, lines
         yield proc, int(match.group(1))
         assert proc.poll() is None, "the emulator died"
     finally:
@@ -344,7 +350,12 @@ def test_sigkill_of_flexlink_run_leaves_a_readable_log_and_a_free_rig(emulator, 
         ready, _, _ = select.select([proc.stdout], [], [], 60.0)
         line = proc.stdout.readline() if ready else ""
         assert "rig-side loop" in line
-        time.sleep(1.5)
+        give_up = time.monotonic() + 60.0
+        while time.monotonic() < give_up:  # kill it mid-move, once the move shows in the flushed log
+            time.sleep(0.2)
+            if log.exists() and (read_log(log)["stage"] >= 1).any():
+                break
+        time.sleep(0.25)
     finally:
         proc.kill()
         proc.wait(timeout=10)

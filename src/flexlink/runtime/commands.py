@@ -67,6 +67,13 @@ def add_emulate_arguments(parser: argparse.ArgumentParser) -> None:
         help="seconds the drive holds the last command when commands stop, then brakes "
         "(default: the [safety] table's hold_timeout_s, 0.05)",
     )
+    parser.add_argument(
+        "--rig-loop",
+        choices=["c", "python"],
+        default="c",
+        help="rig-side loop: the exported C compiled at start and loaded with ctypes (default; falls back to "
+        "python without a C compiler) or the Python controller",
+    )
     parser.add_argument("--duration", type=float, default=None, dest="duration_s", help="stop after S seconds")
     _add_key(parser)
     _add_safety(parser)
@@ -139,9 +146,17 @@ def run_emulate(args: argparse.Namespace) -> int:
         return RigLoop(params, settings.config, label)
 
     rig_loop_ok = math.isclose(params.sample_time_s, args.sample_time_s, rel_tol=1e-9)
+    factory, engine = rig_loop, "Python"
+    if rig_loop_ok and args.rig_loop == "c":
+        from flexlink.runtime.rig_loop_c import compile_c_rig_loop
+
+        try:
+            factory, engine = compile_c_rig_loop(params, settings.config, label, plant), "exported C"
+        except RuntimeError as exc:
+            print(f"flexlink emulate: {exc}; the rig-side loop runs in Python", flush=True)
     emulator = Emulator(
         plant, args.sample_time_s, args.port, sensors=sensors, hold_timeout_s=hold, key=key,
-        session_timeout_s=settings.session_timeout_s, rig_loop=rig_loop if rig_loop_ok else None,
+        session_timeout_s=settings.session_timeout_s, rig_loop=factory if rig_loop_ok else None,
     )  # fmt: skip
     try:
         set_realtime_priority(args.rt_priority)
@@ -150,7 +165,7 @@ def run_emulate(args: argparse.Namespace) -> int:
         host, port = emulator.address
         print(
             f"flexlink emulate: {plant.name} plant at {1 / emulator.sample_time_s:g} Hz on udp://{host}:{port}"
-            + (f", rig-side loop: {label}" if rig_loop_ok else ", host-side loops only"),
+            + (f", rig-side loop: {label} ({engine})" if rig_loop_ok else ", host-side loops only"),
             flush=True,
         )
         report = emulator.serve(args.duration_s)

@@ -78,6 +78,8 @@ class RemoteReport:
     interrupted: bool = False
     final_theta_m_rad: float = math.nan
     final_v_tip_m_s: float = math.nan
+    rig_silent: bool = False
+    """No telemetry for ``silence_s``: the rig stopped, rebooted or the link broke."""
     max_gap_s: float = 0.0
     """Longest time between two telemetry packets on our clock."""
 
@@ -88,7 +90,7 @@ class RemoteReport:
 
     @property
     def ok(self) -> bool:
-        return not (self.fault or self.rig_fault or self.safe_stops or self.interrupted) and (
+        return not (self.fault or self.rig_fault or self.safe_stops or self.interrupted or self.rig_silent) and (
             self.moves_completed == self.moves
         )
 
@@ -99,7 +101,7 @@ class RemoteReport:
             "moves_completed": self.moves_completed, "fault": self.fault, "fault_name": self.fault_name,
             "rig_fault": self.rig_fault, "safe_stops": self.safe_stops, "telemetry_loss": self.telemetry_loss,
             "host_rejected": self.host_rejected, "rig_rejected": self.rig_rejected, "interrupted": self.interrupted,
-            "max_gap_s": self.max_gap_s,
+            "max_gap_s": self.max_gap_s, "rig_silent": self.rig_silent,
         }  # fmt: skip
 
     def format(self) -> str:
@@ -121,6 +123,8 @@ class RemoteReport:
             lines.append(f"FAULT {self.fault} ({self.fault_name}) at the rig: the rig is in its safe state")
         if self.safe_stops:
             lines.append(f"{self.safe_stops} safe stop(s): a move was aborted, the rig braked")
+        if self.rig_silent:
+            lines.append("the rig went silent (stopped, rebooted or the link broke): run aborted")
         if self.interrupted:
             lines.append("interrupted: the rig was disarmed")
         return "\n".join(lines)
@@ -168,6 +172,7 @@ def run_remote(
     heartbeat_s: float = 0.02,
     connect_timeout_s: float = 2.0,
     fault_hold_s: float = 0.1,
+    silence_s: float = 1.0,
 ) -> RemoteReport:
     """Drive the rig-side loop over ``link`` for ``duration_s`` (see the module docstring)."""
     if not (math.isfinite(duration_s) and duration_s > 0):
@@ -199,6 +204,9 @@ def run_remote(
             now = time.monotonic()
             t_rel = now - t_start
             if t_rel >= duration_s or now - fault_since >= fault_hold_s:
+                break
+            if now - last_arrival > silence_s:  # the rig died, rebooted or lost its link
+                report.rig_silent = True
                 break
             while next_sp < len(sps) and sps[next_sp][0] <= t_rel:
                 reference, move = sps[next_sp][1], move + 1
