@@ -125,3 +125,28 @@ def test_key_file_is_created_owner_only_and_shared_files_are_refused(tmp_path):
         keys.load_key(path)
     with pytest.raises(ValueError, match="not found"):
         keys.load_key(tmp_path / "missing.key")
+
+
+def _telemetry(stage, seen):
+    from flexlink.runtime import packets as pk
+
+    values = (0.0,) * 10
+    return pk.SensorPacket(1, 1, 1e-3, *values, math.nan, 0, 0, 0, stage, seen, 0, 0, pk.SensorFlag.ARMED)
+
+
+def test_stages_shorter_than_the_telemetry_interval_are_not_lost():
+    from flexlink.control.supervisor import Stage as S
+    from flexlink.runtime.remote import _Moves, _visited
+
+    bit = lambda *stages: sum(1 << s for s in stages)  # noqa: E731
+    # the brake lasted less than one telemetry interval: only the mask shows it
+    assert _visited(_telemetry(S.STAGE2, bit(S.STAGE1, S.BRAKE, S.STAGE2)), S.STAGE1) == [S.BRAKE, S.STAGE2]
+    # a move ended and the next began within one interval: old move's stages first
+    assert _visited(_telemetry(S.BRAKE, bit(S.STAGE2, S.DONE, S.STAGE1, S.BRAKE)), S.STAGE2) == [
+        S.DONE, S.STAGE1, S.BRAKE,
+    ]  # fmt: skip
+    assert _visited(_telemetry(S.STAGE1, bit(S.STAGE1)), S.STAGE1) == []
+    moves = _Moves()
+    for s in (S.IDLE, S.STAGE1, S.BRAKE, S.STAGE2, S.DONE, S.STAGE1, S.STAGE2, S.DONE):
+        moves.stage(s)
+    assert moves.completed == 1  # the second move never braked: not a completed two-stage move

@@ -37,8 +37,8 @@ import signal
 import socket
 import sys
 import time
-from collections import Counter, deque
-from dataclasses import dataclass, field
+from collections import deque
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -46,43 +46,12 @@ from flexlink.model.plant import FlexibleLinkPlant
 from flexlink.runtime import packets as pk
 from flexlink.runtime.addresses import check_loopback
 from flexlink.runtime.drive import SAFE, Drive
+from flexlink.runtime.emulator_report import TICK_HISTORY, EmulatorReport
 from flexlink.runtime.plant import RigPlant
 from flexlink.runtime.rig_loop import RigLoop, RigLoopFactory
 from flexlink.sim.simulator import SensorModel
 
-TICK_HISTORY = 1 << 20
 NONCE_MEMORY = 4096
-
-
-@dataclass
-class EmulatorReport:
-    ticks: int = 0
-    late_ticks: int = 0
-    """Ticks that found the emulator more than one sample late (it advanced the missed samples)."""
-    sessions: int = 0
-    commands: int = 0
-    trips: int = 0
-    rejected: Counter = field(default_factory=Counter)
-    final_outputs: tuple[float, float, float, float] = (math.nan,) * 4
-    tick_lateness_s: np.ndarray = field(default_factory=lambda: np.zeros(0))
-    """Lateness of the last ticks (at most ``TICK_HISTORY``), for the timing report."""
-
-    def format(self) -> str:
-        theta_m, _, theta_t, v_tip = self.final_outputs
-        rejected = ", ".join(f"{k} {v}" for k, v in sorted(self.rejected.items())) or "none"
-        lat = self.tick_lateness_s * 1e6
-        timing = (
-            f"tick lateness median {np.median(lat):.1f} us, p99 {np.percentile(lat, 99):.1f} us, max {lat.max():.1f} us"
-            if lat.size
-            else "no ticks"
-        )
-        return (
-            f"emulator: {timing}\n"
-            f"emulator: {self.ticks} ticks ({self.late_ticks} late), {self.sessions} sessions, "
-            f"{self.commands} commands, {self.trips} drive trips\n"
-            f"emulator: rejected datagrams: {rejected}\n"
-            f"emulator: final theta_m {theta_m:.5f} rad, theta_t {theta_t:.5f} rad, v_tip {v_tip:.2e} m/s"
-        )
 
 
 @dataclass
@@ -247,11 +216,11 @@ class Emulator:
         self._sendto(pk.encode(welcome, self.key, s.nonce_c, s.nonce_r), s.address)
 
     def _command(self, packet: pk.CommandPacket, now: float) -> None:
+        if packet.estop:  # the owner's e-stop works in either loop mode
+            self.drive.latch(pk.RigFault.ESTOP)
+            return
         if self.session.mode != pk.LoopMode.HOST:
             self._reject("mode")
-            return
-        if packet.estop:
-            self.drive.latch(pk.RigFault.ESTOP)
             return
         reason, data_time = self.drive.check(packet.V_m, packet.V_p, packet.sensor_ack, now)
         if reason:
