@@ -130,7 +130,7 @@ def test_key_file_is_created_owner_only_and_shared_files_are_refused(tmp_path):
 def _telemetry(stage, seen):
     from flexlink.runtime import packets as pk
 
-    values = (0.0,) * 10
+    values = (0.0,) * 9
     return pk.SensorPacket(1, 1, 1e-3, *values, math.nan, 0, 0, 0, stage, seen, 0, 0, pk.SensorFlag.ARMED)
 
 

@@ -105,6 +105,56 @@ def applied(V_m):
     return lambda p: p.V_m_applied == V_m and p.flags & pk.SensorFlag.ARMED
 
 
+def test_rig_side_loop_completes_a_move_and_a_host_loop_still_connects(emulator, key):
+    # first in this file: the emulated link is still at rest, as before a real move
+    _, port = emulator
+    link = UdpSession("127.0.0.1", port, key)
+    report = run_remote(link, 1e-3, 0.5, 9.0, decimation=10)
+    assert report.moves == 1 and report.moves_completed == 1, report.format()
+    assert report.ok and report.controller == "paper controller"
+    rig = UdpRig("127.0.0.1", port, key=key, phase_samples=5)
+    rig.start(time.monotonic())
+    try:
+        sample = rig.read(time.monotonic())
+        assert not sample.drive_tripped and not sample.estop
+    finally:
+        rig.close()
+
+
+def test_sigkill_of_flexlink_run_leaves_a_readable_log_and_a_free_rig(emulator, key_file, key, tmp_path):
+    from flexlink.runtime.log import read_log, read_log_summary
+
+    _, port = emulator
+    log = tmp_path / "killed.arrow"
+    cmd = [sys.executable, "-m", "flexlink.runtime.commands", "run", "--rig", f"udp://127.0.0.1:{port}",
+           "--key", str(key_file), "--setpoints", "0.5", "--duration", "30", "--log", str(log)]  # fmt: skip
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        line = ""
+        ready, _, _ = select.select([proc.stdout], [], [], 60.0)
+        line = proc.stdout.readline() if ready else ""
+        assert "rig-side loop" in line
+        give_up = time.monotonic() + 60.0
+        while time.monotonic() < give_up:  # kill it mid-move, once the move shows in the flushed log
+            time.sleep(0.2)
+            if log.exists() and (read_log(log)["stage"] >= 1).any():
+                break
+        time.sleep(0.25)
+    finally:
+        proc.kill()
+        proc.wait(timeout=10)
+        proc.stdout.close()
+    df = read_log(log)
+    assert len(df) > 0 and read_log_summary(log) is None, (read_log_summary(log), df["fault"].max(), df.iloc[-1])
+    assert (df["stage"] >= 1).any()  # the rig-side move had started
+    time.sleep(SESSION_S + 0.3)  # the dead host's session times out at the rig
+    owner = Owner(port, key)
+    try:
+        owner.until(applied(0.25), 0.25)
+    finally:
+        owner.close()
+
+
 def test_stranger_and_second_client_cannot_take_over_a_live_session(emulator, key):
     _, port = emulator
     owner = Owner(port, key)
@@ -335,55 +385,6 @@ def test_a_flood_of_datagrams_neither_stops_the_rig_nor_the_session(emulator, ke
     finally:
         stop.set()
         owner.close()
-
-
-def test_sigkill_of_flexlink_run_leaves_a_readable_log_and_a_free_rig(emulator, key_file, key, tmp_path):
-    from flexlink.runtime.log import read_log, read_log_summary
-
-    _, port = emulator
-    log = tmp_path / "killed.arrow"
-    cmd = [sys.executable, "-m", "flexlink.runtime.commands", "run", "--rig", f"udp://127.0.0.1:{port}",
-           "--key", str(key_file), "--setpoints", "0.5", "--duration", "30", "--log", str(log)]  # fmt: skip
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    try:
-        line = ""
-        ready, _, _ = select.select([proc.stdout], [], [], 60.0)
-        line = proc.stdout.readline() if ready else ""
-        assert "rig-side loop" in line
-        give_up = time.monotonic() + 60.0
-        while time.monotonic() < give_up:  # kill it mid-move, once the move shows in the flushed log
-            time.sleep(0.2)
-            if log.exists() and (read_log(log)["stage"] >= 1).any():
-                break
-        time.sleep(0.25)
-    finally:
-        proc.kill()
-        proc.wait(timeout=10)
-        proc.stdout.close()
-    df = read_log(log)
-    assert len(df) > 0 and read_log_summary(log) is None
-    assert (df["stage"] >= 1).any()  # the rig-side move had started
-    time.sleep(SESSION_S + 0.3)  # the dead host's session times out at the rig
-    owner = Owner(port, key)
-    try:
-        owner.until(applied(0.25), 0.25)
-    finally:
-        owner.close()
-
-
-def test_rig_side_loop_completes_a_move_and_a_host_loop_still_connects(emulator, key):
-    _, port = emulator
-    link = UdpSession("127.0.0.1", port, key)
-    report = run_remote(link, 1e-3, 0.5, 9.0, decimation=10)
-    assert report.moves == 1 and report.moves_completed == 1, report.format()
-    assert report.ok and report.controller == "paper controller"
-    rig = UdpRig("127.0.0.1", port, key=key, phase_samples=5)
-    rig.start(time.monotonic())
-    try:
-        sample = rig.read(time.monotonic())
-        assert not sample.drive_tripped and not sample.estop
-    finally:
-        rig.close()
 
 
 def test_connection_errors_name_the_cause(key):

@@ -109,6 +109,7 @@ class Emulator:
         self._t0 = 0.0
         self._last_cmd_seq = 0
         self._stage = self._fault = self._reaction = 0
+        self._theta0 = 0.0  # motor angle when the rig-side loop was armed [rad]
         self._stages_seen = 0  # stages of the rig-side loop since the last telemetry packet (bit mask)
         self._telemetry_k = -1
         self._button_pressed = False
@@ -166,12 +167,15 @@ class Emulator:
                 self.drive.disarm()
             elif self.drive.arm(now) and self.loop is not None:
                 self.loop.reset()
+                # the controller starts at rest at the angle the motor is at: it works relative to it
+                theta_m = self.rig_plant.measure().theta_m
+                self._theta0 = theta_m if math.isfinite(theta_m) else 0.0
         elif isinstance(packet, pk.SetPoint):
             if s.mode != pk.LoopMode.RIG:
                 self._reject("mode")
             elif packet.move != s.move and self.loop is not None:
                 s.move = packet.move
-                self.loop.set_reference(packet.reference_rad)
+                self.loop.set_reference(packet.reference_rad - self._theta0)
                 self.rig_plant.aim_rad = packet.reference_rad
         elif isinstance(packet, pk.CommandPacket):
             self._command(packet, now)
@@ -265,7 +269,7 @@ class Emulator:
         if self.loop is not None and drive.armed:
             m = rp.measure()
             t_k = self._t0 + rp.k * self.sample_time_s
-            out = self.loop.step(m, t_k)
+            out = self.loop.step(m._replace(theta_m=m.theta_m - self._theta0), t_k)
             self._stage, self._fault = out.stage, out.fault
             self._reaction = max(self._reaction, out.reaction)  # the worst since the last telemetry packet
             self._stages_seen |= 1 << out.stage
