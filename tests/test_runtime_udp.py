@@ -380,7 +380,9 @@ def test_a_flood_of_datagrams_neither_stops_the_rig_nor_the_session(emulator, ke
         seen = owner.pump(0.25, 0.5)
         stop.set()
         t.join(2.0)
-        assert {p.V_m_applied for p in seen} <= {0.25, 0.0}
+        assert {p.V_m_applied for p in seen} <= {0.25, 0.0}  # no forged command got through
+        # the flood may have cost the owner's commands (the drive then braked); the session survives:
+        owner.link.send(pk.Arm(owner.link.session, owner.link.next_seq(), True))
         owner.until(applied(0.25), 0.25)
     finally:
         stop.set()

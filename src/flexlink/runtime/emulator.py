@@ -52,6 +52,8 @@ from flexlink.runtime.rig_loop import RigLoop, RigLoopFactory
 from flexlink.sim.simulator import SensorModel
 
 NONCE_MEMORY = 4096
+MAX_BATCH = 256
+"""Datagrams handled per call between tick checks (the kernel drops what a flood sends beyond)."""
 
 
 @dataclass
@@ -124,7 +126,7 @@ class Emulator:
 
     # -- datagrams -------------------------------------------------------------------
     def _receive_all(self) -> None:
-        while True:
+        for _ in range(MAX_BATCH):  # bounded: a flood must not starve the plant's ticks
             try:
                 data, addr = self.sock.recvfrom(pk.MAX_DATAGRAM)
             except (BlockingIOError, InterruptedError):

@@ -41,6 +41,7 @@ from flexlink.runtime.rig import RigSample, SensorReading
 
 OFFSET_WINDOW = 1000
 SENT_RING = 256
+MAX_BATCH = 256
 I64_MAX = (1 << 63) - 1
 
 
@@ -85,7 +86,7 @@ class UdpSession:
         """Every new valid SENSORS packet pending, with its arrival time; the rest counted."""
         assert self.sock is not None
         out = []
-        while True:
+        for _ in range(MAX_BATCH):  # bounded: a flood must not keep the loop from its deadline
             try:
                 data, addr = self.sock.recvfrom(pk.MAX_DATAGRAM)
             except (BlockingIOError, InterruptedError):
@@ -97,6 +98,7 @@ class UdpSession:
             packet = self.handle(data, addr)
             if packet is not None:
                 out.append((arrival, packet))
+        return out
 
     def handle(self, data: bytes, addr: tuple[str, int]) -> pk.SensorPacket | None:
         """One datagram: the new SENSORS packet it holds, else ``None`` (a WELCOME is taken, the rest counted)."""
