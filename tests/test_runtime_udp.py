@@ -395,3 +395,29 @@ def test_connection_errors_name_the_cause(key):
         rig = UdpRig("127.0.0.1", silent.getsockname()[1], connect_timeout_s=0.3, key=key)
         with pytest.raises(ConnectionError, match="no session with the rig"):
             rig.start(time.monotonic())
+
+
+def test_sigkill_of_the_rig_aborts_the_hosts_run(key_file, key, tmp_path):
+    cmd = [sys.executable, "-m", "flexlink.runtime.emulator", "--port", "0", "--key", str(key_file),
+           "--rig-loop", "python"]  # fmt: skip
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        ready, _, _ = select.select([proc.stdout], [], [], 90.0)
+        match = re.search(r"udp://127\.0\.0\.1:(\d+)", proc.stdout.readline() if ready else "")
+        assert match
+        link = UdpSession("127.0.0.1", int(match.group(1)), key)
+        result = {}
+        host = threading.Thread(target=lambda: result.update(r=run_remote(link, 1e-3, 0.5, 30.0)), daemon=True)
+        host.start()
+        give_up = time.monotonic() + 30.0
+        while link.last_rig_seq < 500 and time.monotonic() < give_up:  # the move is under way
+            time.sleep(0.05)
+        proc.kill()
+        host.join(30.0)
+    finally:
+        proc.kill()
+        proc.wait(timeout=10)
+        proc.stdout.close()
+    report = result["r"]
+    assert report.rig_silent and not report.ok
+    assert report.telemetry_received > 0 and "went silent" in report.format()
