@@ -74,8 +74,9 @@ def test_filter_signs_follow_the_physics():
 
 def test_refusals_for_links_that_cannot_work():
     six = LINKS["six_modes"]()
-    with pytest.raises(DesignError, match=r"mode 5 \(w = 253.3 rad/s\) is outside the filters' reach"):
-        design_controller(six, spec=DesignSpec(sample_time_s=2e-3, servo_fast_pole_rad_s=300.0), with_switching=False)
+    # mode 6's band (upper -3 dB edge 1.354 x 379 = 513 rad/s) must lie below 0.9 pi / Ts
+    with pytest.raises(DesignError, match=r"mode 6 \(w = 379 rad/s\) is outside the filters' reach at Ts = 0.006 s"):
+        design_controller(six, spec=DesignSpec(sample_time_s=6e-3, servo_fast_pole_rad_s=100.0), with_switching=False)
     with pytest.raises(DesignError, match="sample time too long"):
         design_controller(
             beam_link(), spec=DesignSpec(sample_time_s=5e-3, servo_fast_pole_rad_s=679.0), with_switching=False

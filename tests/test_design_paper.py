@@ -127,7 +127,9 @@ def test_margins_and_sampled_loops(data):
         assert m["phase_margin_deg"] > 0 and m["stability_margin"] > 0, name
     # stage 2: the gain margin is the stable range over K_p
     hi = data["margins"]["stage 2 (at V_p)"]["gain_range"][1]
-    assert hi * data["piezo"]["kp"] == pytest.approx(data["piezo"]["stable_kp_range"][1], rel=1e-4)
+    assert hi * data["piezo"]["kp"] == pytest.approx(data["piezo"]["stable_kp_range_continuous"][1], rel=1e-4)
+    # the sampled loop (what runs, where K_p is chosen) tolerates a little less gain
+    assert 0.9 * hi * data["piezo"]["kp"] < data["piezo"]["stable_kp_range"][1] < hi * data["piezo"]["kp"]
     for loop in data["sampled_loops"].values():
         assert loop["spectral_radius"] < 1.0
     assert data["sampled_loops"]["stage 1"]["fast_pole_damping"] > 0.5

@@ -76,8 +76,14 @@ def test_decay_objective_and_every_mode_damped():
 
 def test_refusals():
     ident = paper_identified_link()
-    with pytest.raises(DesignError, match="mode 4 .* outside the filters' reach"):
-        filter_bank(ident, 3e-3)
+    # mode 4's band (upper -3 dB edge 1.354 w4 = 310 rad/s) no longer fits below 0.9 x Nyquist at 10 ms
+    edge = 228.9 * (1 / 8**0.5 + (1 / 8 + 7 / 8) ** 0.5)
+    assert 0.9 * np.pi / 1e-2 < edge < 0.9 * np.pi / 9e-3
+    filter_bank(ident, 9e-3, "matched")
+    with pytest.raises(DesignError, match=r"0.7 x Nyquist"):  # ZOH reaches less far
+        filter_bank(ident, 9e-3, "zoh")
+    with pytest.raises(DesignError, match=r"mode 4 .* outside the filters' reach at Ts = 0.01 s with method matched"):
+        filter_bank(ident, 1e-2, "matched")
     with pytest.raises(DesignError, match="unstable at kp"):
         design_kp(ident, filter_bank(ident, 1e-3), fixed_kp=400.0)
     with pytest.raises(DesignError, match="inactive"):

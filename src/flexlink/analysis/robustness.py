@@ -32,6 +32,7 @@ from flexlink.analysis.simultaneous import simultaneous_case
 from flexlink.control.controller import TwoStageController
 from flexlink.control.paper import paper_controller_parameters
 from flexlink.control.parameters import ControllerParameters
+from flexlink.control.stages import Stage2
 from flexlink.model.calibrate import paper_physical_parameters
 from flexlink.model.physical import physical_platform
 from flexlink.model.truth import TruthRig, truth_rig
@@ -93,11 +94,21 @@ def _pairs(p: np.ndarray) -> list[list[float]]:
     return [[float(z.real), float(z.imag)] for z in loops.upper_half(p)]
 
 
+def stage2_discrete_filters(params: ControllerParameters) -> ct.StateSpace:
+    """``kp sum F_i(z)`` exactly as the controller runs it (its second-order sections), ``v_tip -> u``."""
+    stage2 = Stage2.from_continuous(params.piezo, params.sample_time_s, params.method)
+    total = None
+    for f in stage2.filters:
+        block = ct.ss(f.as_tf(params.sample_time_s))
+        total = block if total is None else ct.parallel(total, block)
+    return stage2.kp * total
+
+
 def stage2_sampled_spectral_radius(plant, params: ControllerParameters, delay_samples: int = 0) -> float:
     """Largest ``|z|`` of the sampled stage-2 loop: ZOH rig, filters discretised as the controller, delay ``z^-d``."""
     ts = params.sample_time_s
     rig = ct.c2d(loops.stage2_plant_rig(plant), ts, "zoh")
-    filters = ct.c2d(loops.filter_bank(params.piezo), ts, params.method)
+    filters = stage2_discrete_filters(params)
     if delay_samples:
         filters = ct.series(filters, ct.ss(ct.tf([1.0], [1.0] + [0.0] * delay_samples, ts)))
     return float(np.max(np.abs(np.linalg.eigvals(ct.feedback(rig, filters, sign=-1).A))))

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from flexlink.control.bandpass import filter_section
 from flexlink.control.blocks import ZERO_STATE, SecondOrderSection, State2
 from flexlink.control.parameters import OuterLoopParameters, PiezoParameters, ServoParameters
 
@@ -60,16 +61,18 @@ class Stage1:
 
 @dataclass(frozen=True)
 class Stage2:
-    """Second stage (Fig. 4, eq. 27): ``V_p = -kp sum_i F_i(z) v_tip``. State: one per filter."""
+    """Second stage (Fig. 4, eq. 27): ``V_p = -kp sum_i F_i(z) v_tip``. State: one per filter.
+
+    Band-pass filters are discretised keeping their centre, bandwidth and peak gain
+    (``flexlink.control.bandpass``); any other section by ``from_continuous``.
+    """
 
     filters: tuple[SecondOrderSection, ...]
     kp: float
 
     @classmethod
     def from_continuous(cls, piezo: PiezoParameters, sample_time_s: float, method: str = "tustin") -> Stage2:
-        filters = tuple(
-            SecondOrderSection.from_continuous(num, den, sample_time_s, method) for num, den in piezo.filters
-        )
+        filters = tuple(filter_section(num, den, sample_time_s, method) for num, den in piezo.filters)
         return cls(filters=filters, kp=piezo.kp)
 
     @property

@@ -93,18 +93,43 @@ def _spec_from_args(extras: ModelExtras, args: argparse.Namespace):
 
 
 def design_from_model(
-    ident: IdentifiedLink, extras: ModelExtras, args: argparse.Namespace | None = None
+    ident: IdentifiedLink, extras: ModelExtras, args: argparse.Namespace | None = None, progress=None
 ) -> DesignReport:
     """The design ``flexlink design`` computes for a loaded model."""
     spec = extras.design if args is None else _spec_from_args(extras, args)
-    return design_controller(ident, plant_from_model(ident, extras), spec, name=extras.name)
+    return design_controller(ident, plant_from_model(ident, extras), spec, name=extras.name, progress=progress)
+
+
+class _DesignProgress:
+    """A tqdm bar per design stage (outer-loop search, switching simulation), on stderr."""
+
+    def __init__(self) -> None:
+        self.bars: dict[str, object] = {}
+
+    def __call__(self, stage: str, done: int, total: int) -> None:
+        from tqdm import tqdm
+
+        bar = self.bars.get(stage)
+        if bar is None:
+            bar = self.bars[stage] = tqdm(total=total, desc=stage, leave=False)
+        bar.update(done - bar.n)
+        if done >= total:
+            bar.close()
+
+    def close(self) -> None:
+        for bar in self.bars.values():
+            bar.close()
 
 
 def run_design(args: argparse.Namespace) -> int:
     from flexlink.design.report import write_report
 
     ident, extras = resolve_model(args.model)
-    report = design_from_model(ident, extras, args)
+    bars = _DesignProgress()
+    try:
+        report = design_from_model(ident, extras, args, progress=bars)
+    finally:
+        bars.close()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     save_controller_parameters(report.parameters, out / "controller.toml", header=f"designed for model {extras.name}")

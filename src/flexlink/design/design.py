@@ -16,22 +16,27 @@ the sampled loops stable, the move ending on target.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 
 import numpy as np
 
-from flexlink.control.parameters import ControllerParameters
+from flexlink.control.parameters import ControllerParameters, OuterLoopParameters
 from flexlink.design import margins as mg
 from flexlink.design.outer import FIRST, OuterDesign, design_outer, stage1_poles
-from flexlink.design.piezo import PiezoDesign, Stage2Poles, design_kp, filter_bank
+from flexlink.design.piezo import PiezoDesign, Stage2Poles, bandpass_bank, design_kp, filter_bank
 from flexlink.design.sampled import SampledLoop, fast_pole_damping, sampled_loops
 from flexlink.design.servo import ServoDesign, design_servo
 from flexlink.design.spec import DesignError, DesignSpec
+from flexlink.design.stage2_loops import SampledStage2
 from flexlink.design.switching import SwitchingDesign, design_switching
 from flexlink.design.tracking import damping_ratio
 from flexlink.model.identified import IdentifiedLink
 from flexlink.model.plant import FlexibleLinkPlant
 from flexlink.model.platform import plant_from_identified
+
+Progress = Callable[[str, int, int], None]
+"""``progress(stage, done, total)``: the design's progress callback."""
 
 
 @dataclass(frozen=True)
@@ -85,18 +90,55 @@ def _mode_damping(
     return tuple(out)
 
 
+def _check_sampled(sampled: tuple[SampledLoop, SampledLoop], ts: float, fast_pole_rad_s: float) -> None:
+    for loop in sampled:
+        if not loop.stable:
+            raise DesignError(
+                f"the sampled {loop.name} loop is unstable at Ts = {ts:g} s (spectral radius "
+                f"{loop.spectral_radius:.6f}): sample faster or ask for slower poles"
+            )
+    fast = fast_pole_damping(sampled[0], fast_pole_rad_s)
+    if not fast >= 0.5:
+        raise DesignError(
+            f"sample time too long for the servo's fast poles: at Ts = {ts:g} s the sampled fast pair has damping "
+            f"{fast:.3g} < 0.5; sample faster or lower servo_fast_pole_rad_s"
+        )
+
+
+MIN_MODE_TO_SERVO = 1e-3
+"""Refuse a first mode slower than ``MIN_MODE_TO_SERVO`` times the servo's dominant pole."""
+
+
+def _check_mode_scale(ident: IdentifiedLink, dominant_pole_rad_s: float) -> None:
+    w1 = float(np.min(ident.omega_rad_s))
+    if w1 < MIN_MODE_TO_SERVO * dominant_pole_rad_s:
+        period_h = 2.0 * np.pi / w1 / 3600.0
+        raise DesignError(
+            f"the first mode (w = {w1:.3g} rad/s, a period of {period_h:.3g} h) is more than 1000 times slower than "
+            f"the servo's dominant pole b = {dominant_pole_rad_s:.4g} rad/s: no move is long enough for either stage "
+            "to act on it; check the model's values and units (lengths in m, EI in N m^2, frequencies in rad/s)"
+        )
+
+
 def design_controller(
     ident: IdentifiedLink,
     plant: FlexibleLinkPlant | None = None,
     spec: DesignSpec | None = None,
     name: str = "identified",
     with_switching: bool = True,
+    progress: Progress | None = None,
 ) -> DesignReport:
     """Design the complete two-stage controller for ``ident`` (module docstring).
 
     ``plant`` is the rig model used for the sampled-loop checks and the switching
     simulation (default ``plant_from_identified(ident)``); its limits bound the servo.
     ``with_switching=False`` skips the simulation (default switching parameters).
+
+    Every check that needs no search runs first (passivity, the servo's sample-time
+    limits, the filters' reach, the sampled servo's fast poles), so a design that cannot
+    work is refused in well under a second; then the outer-loop search (bounded: a
+    17 x 17 grid and two Nelder-Mead runs of at most 300 evaluations), ``K_p`` and the
+    switching simulation. ``progress(stage, done, total)`` is called along the way.
     """
     spec = spec or DesignSpec()
     plant = plant or plant_from_identified(ident)
@@ -114,10 +156,23 @@ def design_controller(
         settling_time_s=spec.servo_settling_time_s,
         initial_voltage_V=spec.initial_voltage_V,
     )
+    _check_mode_scale(ident, servo.dominant_pole_rad_s)
+    bank = filter_bank(ident, ts, spec.method)
+    probe = ControllerParameters(
+        servo=servo.parameters,
+        outer=OuterLoopParameters(Kc=1e-9, lam=1.0),
+        piezo=bandpass_bank(ident, kp=1e-9),
+        decoupling_V_per_N_m=1.0 / plant.motor.nKm_N_m_per_V,
+        sample_time_s=ts,
+        method=spec.method,
+        V_m_max=plant.motor.V_m_max,
+        V_p_max=plant.V_p_max,
+    )
+    _check_sampled(sampled_loops(plant, probe), ts, servo.fast_pole_rad_s)
     fixed_outer = None if spec.outer_Kc is None else (spec.outer_Kc, spec.outer_lambda)
-    outer = design_outer(ident, servo.parameters, fixed_outer)
-    bank = filter_bank(ident, ts)
-    piezo = design_kp(ident, bank, spec.kp_objective, spec.kp)
+    outer = design_outer(ident, servo.parameters, fixed_outer, progress=progress)
+    sampled2 = SampledStage2(ident.piezo_ss(), bank, ts, spec.method)
+    piezo = design_kp(ident, bank, spec.kp_objective, spec.kp, poles_at=sampled2.poles)
     params = ControllerParameters(
         servo=servo.parameters,
         outer=outer.parameters,
@@ -145,21 +200,14 @@ def design_controller(
         mg.margins("stage 2 (at V_p)", mg.stage2_loop(ident, piezo.parameters)),
     )
     sampled = sampled_loops(plant, params)
-    for loop in sampled:
-        if not loop.stable:
-            raise DesignError(
-                f"the sampled {loop.name} loop is unstable at Ts = {ts:g} s (spectral radius "
-                f"{loop.spectral_radius:.6f}): sample faster or ask for slower poles"
-            )
-    fast = fast_pole_damping(sampled[0], servo.fast_pole_rad_s)
-    if not fast >= 0.5:
-        raise DesignError(
-            f"sample time too long for the servo's fast poles: at Ts = {ts:g} s the sampled fast pair has damping "
-            f"{fast:.3g} < 0.5; sample faster or lower servo_fast_pole_rad_s"
-        )
+    _check_sampled(sampled, ts, servo.fast_pole_rad_s)
     switching = None
     if with_switching:
+        if progress:
+            progress("switching", 0, 1)
         switching = design_switching(plant, params, spec.step_rad, outer.criterion_per_s, float(np.min(-s2.real)))
+        if progress:
+            progress("switching", 1, 1)
         params = replace(params, switching=switching.parameters)
     return DesignReport(
         name=name,

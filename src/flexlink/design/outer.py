@@ -26,6 +26,7 @@ passivity argument of [17] (``int Gamma_coup`` to ``theta_m``).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -41,6 +42,8 @@ PAPER_OUTER = OuterLoopParameters(Kc=0.84, lam=4.76)
 FIRST = 0  # group label of the first-mode poles
 FAST = 1  # group label of the servo's fast pair
 GRID_POINTS = 17
+MAX_FOLLOW_EVALS = 500
+"""Eigenvalue solves per criterion evaluation at most (the search's cost bound; typical: 30)."""
 
 
 def stage1_matrix(ident: IdentifiedLink, servo: ServoParameters, Kc: float, lam: float) -> np.ndarray:
@@ -107,7 +110,8 @@ class Stage1Poles:
         self.p0, self.labels = stage1_labels(ident, servo, 1.0)
 
     def __call__(self, Kc: float, lam: float) -> np.ndarray:
-        return follow(lambda t: stage1_matrix(self.ident, self.servo, t * Kc, lam), self.labels, self.p0)
+        path = lambda t: stage1_matrix(self.ident, self.servo, t * Kc, lam)  # noqa: E731
+        return follow(path, self.labels, self.p0, max_evals=MAX_FOLLOW_EVALS)
 
     def criterion(self, Kc: float, lam: float) -> float:
         """``min |Re p|`` over the first-mode poles; ``-max Re p`` (<= 0) if the loop is unstable."""
@@ -150,7 +154,10 @@ def _scales(ident: IdentifiedLink) -> tuple[float, float]:
 
 
 def design_outer(
-    ident: IdentifiedLink, servo: ServoParameters, fixed: tuple[float, float] | None = None
+    ident: IdentifiedLink,
+    servo: ServoParameters,
+    fixed: tuple[float, float] | None = None,
+    progress: Callable[[str, int, int], None] | None = None,
 ) -> OuterDesign:
     """Maximise the first-mode criterion over ``Kc, lambda > 0`` (or check ``fixed = (Kc, lambda)``).
 
@@ -178,7 +185,13 @@ def design_outer(
             )
         empty = np.zeros((0, 0))
         return OuterDesign(OuterLoopParameters(kc, lam), value, True, paper, grid_kc, grid_lam, empty)
-    grid = np.array([[tracker.criterion(kc, lam) for lam in grid_lam] for kc in grid_kc])
+    total = GRID_POINTS + 2
+    rows = []
+    for i, kc in enumerate(grid_kc):
+        rows.append([tracker.criterion(kc, lam) for lam in grid_lam])
+        if progress:
+            progress("outer loop", i + 1, total)
+    grid = np.array(rows)
     if np.max(grid) <= 0:
         raise DesignError(
             "no outer loop C(s) = Kc (s + lambda)/s with Kc, lambda > 0 makes stage 1 stable on this model "
@@ -197,5 +210,9 @@ def design_outer(
         res = minimize(cost, x0, method="Nelder-Mead", options={"xatol": 1e-4, "fatol": 1e-5, "maxfev": 300})
         if best is None or res.fun < best.fun:
             best = res
+        if progress:
+            progress("outer loop", total - 1, total)
+    if progress:
+        progress("outer loop", total, total)
     kc, lam = (float(v) for v in np.exp(best.x))
     return OuterDesign(OuterLoopParameters(kc, lam), -float(best.fun), False, paper, grid_kc, grid_lam, grid)

@@ -21,22 +21,21 @@ oscillatory closed-loop poles (``"damping"``) or the slowest decay rate ``min |R
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
-import control as ct
 import numpy as np
 from scipy.optimize import minimize_scalar
 
 from flexlink.analysis.loops import filter_bank as filter_bank_ss
-from flexlink.analysis.loops import stable_gain_range
+from flexlink.control.bandpass import bandpass_section
 from flexlink.control.parameters import PiezoParameters
 from flexlink.design.spec import DesignError
+from flexlink.design.stage2_loops import PolesAt, stable_range
 from flexlink.design.tracking import damping_ratio, follow, label_poles
 from flexlink.model.identified import IdentifiedLink
 
 PAPER_KP = 153.0
-MAX_OMEGA_TS = 0.5
-"""A filter centred at ``w`` needs ``w * Ts <= 0.5``: Tustin then shifts its centre by < 2 %."""
 MODE, FILTER = 10, 100  # group labels: MODE + i, FILTER + i
 
 
@@ -52,17 +51,25 @@ def bandpass_bank(ident: IdentifiedLink, kp: float = 0.0) -> PiezoParameters:
     return PiezoParameters(filters=filters, kp=kp)
 
 
-def filter_bank(ident: IdentifiedLink, sample_time_s: float) -> PiezoParameters:
-    """``bandpass_bank`` (``kp = 0``), refusing modes the sampled filters cannot reach."""
-    for i, mode in enumerate(ident.modes):
-        w = math.sqrt(mode.piezo_den[2])
-        if w * sample_time_s > MAX_OMEGA_TS:
+def filter_bank(ident: IdentifiedLink, sample_time_s: float, method: str = "tustin") -> PiezoParameters:
+    """``bandpass_bank`` (``kp = 0``), refusing modes whose band the sampled filters cannot hold.
+
+    The discrete filters keep centre, bandwidth and peak gain (``flexlink.control.bandpass``)
+    while the band's upper -3 dB edge lies below ``EDGE_LIMIT[method]`` x Nyquist; for
+    the filters of eq. (19) that is a mode up to ``w Ts = 0.665 pi`` (2089 rad/s at 1 ms;
+    ZOH: ``0.517 pi``).
+    """
+    bank = bandpass_bank(ident)
+    for i, (num, den) in enumerate(bank.filters):
+        w = ident.modes[i].omega_rad_s
+        try:
+            bandpass_section(num, den, sample_time_s, method)
+        except ValueError as exc:
             raise DesignError(
-                f"mode {i + 1} (w = {w:.4g} rad/s) is outside the filters' reach at Ts = {sample_time_s:g} s: "
-                f"w * Ts = {w * sample_time_s:.3g} > {MAX_OMEGA_TS:g} (Tustin shifts the band-pass centre by > 2 %); "
-                f"sample faster (Ts <= {MAX_OMEGA_TS / w:.3g} s) or leave the mode out of the model"
-            )
-    return bandpass_bank(ident)
+                f"mode {i + 1} (w = {w:.4g} rad/s) is outside the filters' reach at Ts = {sample_time_s:g} s with "
+                f"method {method}: {exc}, or leave the mode out of the model"
+            ) from None
+    return bank
 
 
 def _filter_ss(piezo: PiezoParameters) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -114,13 +121,18 @@ def objective(p: np.ndarray, kind: str) -> float:
 
 @dataclass(frozen=True)
 class PiezoDesign:
-    """The chosen gain, its objective, the stable range and the paper's 153 for comparison."""
+    """The chosen gain, its objective, the stable range and the paper's 153 for comparison.
+
+    ``stable_kp_range`` is that of the loop ``K_p`` was chosen on (the sampled loop in
+    ``design_controller``), ``continuous_stable_kp_range`` that of the continuous loop.
+    """
 
     parameters: PiezoParameters
     kp_objective: str
     objective_value: float
     min_damping: float
     stable_kp_range: tuple[float, float]
+    continuous_stable_kp_range: tuple[float, float]
     paper_kp: float
     paper_min_damping: float
     paper_objective_value: float
@@ -130,16 +142,34 @@ class PiezoDesign:
 
 
 def design_kp(
-    ident: IdentifiedLink, bank: PiezoParameters, kind: str = "damping", fixed_kp: float | None = None
+    ident: IdentifiedLink,
+    bank: PiezoParameters,
+    kind: str = "damping",
+    fixed_kp: float | None = None,
+    poles_at: PolesAt | None = None,
+    admissible: Callable[[float], bool] | None = None,
 ) -> PiezoDesign:
-    """``K_p`` maximising ``objective`` on the root locus (or checks ``fixed_kp``)."""
+    """``K_p`` maximising ``objective`` on the root locus (or checks ``fixed_kp``).
+
+    ``poles_at(kp)``: the loop's poles (default the continuous loop of eq. 26; the
+    design passes the sampled loop, ``stage2_loops.SampledStage2.poles``).
+    ``admissible(kp)``: an extra constraint (the spillover margin); gains where it is
+    false score ``-inf``.
+    """
     scale = float(np.min(ident.omega_rad_s / np.abs([m.piezo_gain for m in ident.modes])))
 
-    def poles_at(kp: float) -> np.ndarray:
+    def continuous_poles(kp: float) -> np.ndarray:
         return np.linalg.eigvals(stage2_matrix(ident, bank, kp))
 
+    poles_at = poles_at or continuous_poles
+
+    def score(kp: float) -> float:
+        if admissible is not None and not admissible(kp):
+            return -math.inf
+        return objective(poles_at(kp), kind)
+
     grid = scale * np.geomspace(1e-4, 1e2, 241)
-    values = np.array([objective(poles_at(k), kind) for k in grid])
+    values = np.array([score(k) for k in grid])
     if fixed_kp is not None:
         if not fixed_kp > 0:
             raise DesignError(f"kp = {fixed_kp:g} leaves stage 2 inactive; give a positive gain or leave kp out")
@@ -151,22 +181,19 @@ def design_kp(
     else:
         best = int(np.argmax(values))
         if not np.isfinite(values[best]):
-            raise DesignError("no gain kp > 0 makes the stage-2 loop stable: check the signs of piezo_gain")
+            what = "and keeps the spillover margin" if admissible is not None else ""
+            raise DesignError(
+                f"no gain kp > 0 makes the stage-2 loop stable {what}: check the signs of piezo_gain"
+                + (" or relax the spillover margin" if admissible is not None else "")
+            )
         lo, hi = grid[max(best - 1, 0)], grid[min(best + 1, grid.size - 1)]
         res = minimize_scalar(
-            lambda k: -objective(poles_at(k), kind),
-            bounds=(lo, hi),
-            method="bounded",
-            options={"xatol": 1e-6 * grid[best]},
+            lambda k: -score(k), bounds=(lo, hi), method="bounded", options={"xatol": 1e-6 * grid[best]}
         )
         kp = float(res.x) if -res.fun >= values[best] else float(grid[best])
         fixed = False
-
-    def closed_loop_at(k: float) -> ct.StateSpace:
-        a = stage2_matrix(ident, bank, k)
-        return ct.ss(a, np.zeros((a.shape[0], 1)), np.zeros((1, a.shape[0])), 0.0)
-
-    stable = stable_gain_range(closed_loop_at, kp, kp_max=1e3 * scale)
+    stable = stable_range(poles_at, kp, 1e3 * scale)
+    stable_c = stable if poles_at is continuous_poles else stable_range(continuous_poles, kp, 1e3 * scale)
     p = poles_at(kp)
     p153 = poles_at(PAPER_KP)
     return PiezoDesign(
@@ -175,6 +202,7 @@ def design_kp(
         objective_value=objective(p, kind),
         min_damping=objective(p, "damping"),
         stable_kp_range=(float(stable[0]), float(stable[1])),
+        continuous_stable_kp_range=(float(stable_c[0]), float(stable_c[1])),
         paper_kp=PAPER_KP,
         paper_min_damping=objective(p153, "damping"),
         paper_objective_value=objective(p153, kind),

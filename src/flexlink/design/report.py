@@ -15,7 +15,10 @@ from pathlib import Path
 
 import numpy as np
 
+from flexlink.control.bandpass import discrete_band
+from flexlink.control.blocks import SecondOrderSection
 from flexlink.control.parameters import ServoParameters
+from flexlink.control.stages import Stage1, Stage2
 from flexlink.design.design import DesignReport
 from flexlink.design.outer import PAPER_OUTER
 from flexlink.design.sampled import fast_pole_damping
@@ -54,6 +57,40 @@ def paper_servo_errors(report: DesignReport) -> dict[str, float] | None:
     return {k: getattr(s, k) / v - 1.0 for k, v in PAPER_SERVO_COEFFS.items()}
 
 
+def _discrete_blocks(p) -> dict[str, object]:
+    """The second-order sections the controller runs (``b0, b1, b2, a1, a2``), as in ``controller.toml``."""
+    s1 = Stage1.from_continuous(p.servo, p.outer, p.decoupling_V_per_N_m, p.sample_time_s, p.method)
+    s2 = Stage2.from_continuous(p.piezo, p.sample_time_s, p.method)
+
+    def sos(b: SecondOrderSection) -> dict[str, float]:
+        return {k: getattr(b, k) for k in ("b0", "b1", "b2", "a1", "a2")}
+
+    return {
+        "outer": sos(s1.outer),
+        "c1": sos(s1.c1),
+        "c2": sos(s1.c2),
+        "filters": [sos(f) | {"band": asdict(discrete_band(f, p.sample_time_s))} for f in s2.filters],
+    }
+
+
+def _identified_model(report: DesignReport) -> dict[str, object]:
+    """The model the design was computed on (eqs. 21, 24, 26)."""
+    ident = report.ident
+    return {
+        "motor_gain": ident.motor_gain,
+        "motor_pole": ident.motor_pole,
+        "modes": [
+            {
+                "coupling_gain": m.coupling_gain,
+                "coupling_den": list(m.coupling_den),
+                "piezo_gain": m.piezo_gain,
+                "piezo_den": list(m.piezo_den),
+            }
+            for m in ident.modes
+        ],
+    }
+
+
 def report_dict(report: DesignReport) -> dict[str, object]:
     """Everything ``design.json`` holds (keys of the issue first)."""
     p = report.parameters
@@ -68,7 +105,10 @@ def report_dict(report: DesignReport) -> dict[str, object]:
             "filters": [{"num": list(n), "den": list(d)} for n, d in p.piezo.filters],
             "kp": p.piezo.kp,
             "stable_kp_range": list(pz.stable_kp_range),
+            "stable_kp_range_continuous": list(pz.continuous_stable_kp_range),
         },
+        "discrete_blocks": _discrete_blocks(p),
+        "identified_model": _identified_model(report),
         "stage1_closed_loop_poles": as_pairs(report.stage1_poles),
         "stage2_closed_loop_poles": as_pairs(report.stage2_poles),
         "decoupling_V_per_N_m": p.decoupling_V_per_N_m,

@@ -40,16 +40,24 @@ def follow(
     max_step: float = 0.5,
     min_step: float = 1e-7,
     ratio: float = 0.3,
+    max_evals: int = 4000,
 ) -> np.ndarray:
     """Eigenvalues of ``matrix_at(1)`` ordered like ``p0`` (the eigenvalues at ``t = 0``).
 
     A step is accepted when every pole moved less than ``ratio`` times its distance to
-    the nearest pole of another group; otherwise it is halved.
+    the nearest pole of another group; otherwise it is halved. The cost is bounded:
+    poles of different groups closer than ``1e-9`` of the spectrum's scale count as
+    that far apart (coincident poles of independent subsystems would otherwise stall
+    the path), and after ``max_evals`` eigenvalue solves every remaining step is
+    accepted (matches stay by minimum total distance).
     """
     prev = np.asarray(p0, dtype=complex)
     other = labels[:, None] != labels[None, :]
+    floor = 1e-9 * max(float(np.max(np.abs(prev))), 1.0) if prev.size else 0.0
     t, dt = 0.0, first_step
+    evals = 0
     while t < 1.0:
+        evals += 1
         t_next = min(1.0, t + dt)
         new = np.linalg.eigvals(matrix_at(t_next))
         dist = np.abs(prev[:, None] - new[None, :])
@@ -58,8 +66,8 @@ def follow(
         order[rows] = cols
         moved = dist[np.arange(prev.size), order]
         sep = np.abs(prev[:, None] - prev[None, :])
-        sep = np.where(other, sep, np.inf).min(axis=1)
-        if np.any(moved > ratio * sep) and dt > min_step:
+        sep = np.maximum(np.where(other, sep, np.inf).min(axis=1), floor)
+        if np.any(moved > ratio * sep) and dt > min_step and evals < max_evals:
             dt *= 0.5
             continue
         prev, t = new[order], t_next
