@@ -58,7 +58,7 @@ def test_design_writes_controller_json_report_and_figures(designed):
     data = json.loads((out / "design.json").read_text())
     assert data["model"] == "two_modes"
     assert data["servo_design"]["settling_time_s"] == pytest.approx(0.6)
-    assert len(data["piezo"]["filters"]) == 2
+    assert len(data["piezo"]["filters"]) == 2 + data["spillover"]["shaping_filters"]
     assert load_controller_parameters(out / "controller.toml").piezo.kp == data["piezo"]["kp"]
     pngs = sorted(p.name for p in out.glob("*.png"))
     assert pngs == sorted(

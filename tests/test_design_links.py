@@ -66,7 +66,7 @@ def test_stage2_damps_every_mode_more_than_stage1_alone(name):
 
 def test_filter_signs_follow_the_physics():
     rep = link_report("six_modes")
-    for (num, _), mode in zip(rep.parameters.piezo.filters, rep.ident.modes, strict=True):
+    for (num, _), mode in zip(rep.parameters.piezo.filters[: rep.ident.n_modes], rep.ident.modes, strict=True):
         assert np.sign(num[0]) == np.sign(mode.piezo_gain)
     # this patch gives n = +, -, +, ...: the opposite of the paper's (-1)^i
     assert [np.sign(m.piezo_gain) for m in rep.ident.modes] == [(-1) ** i for i in range(6)]

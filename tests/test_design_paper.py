@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 
@@ -11,7 +12,9 @@ import pytest
 from scipy.optimize import linear_sum_assignment
 from test_design_cases import paper_report
 
+from flexlink.config.model_file import plant_from_model, resolve_model
 from flexlink.control.paper import PAPER_PIEZO
+from flexlink.design.design import design_controller
 from flexlink.design.report import report_dict
 
 EQ_22_23 = {"a2": 2.06, "a1": 2801.7, "a0": 950000.0, "g": 1371.8, "b1": 12218.0, "b0": 210000.0}
@@ -87,15 +90,29 @@ def test_servo_reproduces_eqs_22_23_within_2_percent(data):
 
 
 def test_filters_reproduce_eq_27_within_0_1_percent(data):
-    for f, (pnum, pden) in zip(data["piezo"]["filters"], PAPER_PIEZO.filters, strict=True):
+    # the identified modes' filters come first; the spillover shaping filters follow
+    n_shaping = data["spillover"]["shaping_filters"]
+    assert len(data["piezo"]["filters"]) == 4 + n_shaping
+    for f, (pnum, pden) in zip(data["piezo"]["filters"][:4], PAPER_PIEZO.filters, strict=True):
         np.testing.assert_allclose([f["num"][0], *f["den"][1:]], [pnum[0], *pden[1:]], rtol=1e-3)
 
 
-def test_kp_damps_at_least_as_well_as_153(data):
-    pd_ = data["piezo_design"]
-    assert pd_["min_damping"] >= pd_["paper"]["min_damping"]
+def test_kp_damps_at_least_as_well_as_153_without_the_spillover_constraint():
+    ident, extras = resolve_model("paper")
+    spec = dataclasses.replace(extras.design, spillover="off")
+    rep = design_controller(ident, plant_from_model(ident, extras), spec, with_switching=False)
+    pz = rep.piezo
+    assert len(rep.parameters.piezo.filters) == 4
+    assert pz.min_damping >= pz.paper_min_damping
+    lo, hi = pz.stable_kp_range
+    assert lo <= rep.parameters.piezo.kp <= hi and lo <= 153.0 <= hi
+
+
+def test_robust_design_keeps_most_of_the_damping(data):
+    assert data["spillover"]["status"] == "robust"
+    assert data["piezo_design"]["min_damping"] >= 0.06
     lo, hi = data["piezo"]["stable_kp_range"]
-    assert lo <= data["piezo"]["kp"] <= hi and lo <= 153.0 <= hi
+    assert lo <= data["piezo"]["kp"] <= hi
 
 
 def test_closed_loop_poles_agree_with_python_control(data):

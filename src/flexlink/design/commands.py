@@ -25,7 +25,7 @@ from flexlink.config.model_file import ModelExtras, plant_from_model, resolve_mo
 from flexlink.control.controller import TwoStageController
 from flexlink.control.parameters import ControllerParameters
 from flexlink.design.design import DesignReport, design_controller
-from flexlink.design.spec import KP_OBJECTIVES
+from flexlink.design.spec import KP_OBJECTIVES, SPILLOVER
 from flexlink.model.identified import IdentifiedLink
 from flexlink.sim.metrics import run_metrics
 from flexlink.sim.result import SimulationResult
@@ -43,6 +43,9 @@ _SPEC_OPTIONS = {
     "outer_lambda": "outer_lambda",
     "kp": "kp",
     "kp_objective": "kp_objective",
+    "spillover": "spillover",
+    "spillover_damping": "spillover_damping",
+    "spillover_modes": "spillover_modes",
 }
 _SPEED_FIELDS = ("servo_dominant_pole_rad_s", "servo_settling_time_s", "initial_voltage_V")
 
@@ -81,6 +84,15 @@ def add_design_arguments(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--outer-lambda", type=float, metavar="L", help="fix lambda [1/s] (with --outer-kc)")
     g.add_argument("--kp", type=float, help="fix the stage-2 gain instead of choosing it on the root locus")
     g.add_argument("--kp-objective", choices=KP_OBJECTIVES, help="K_p criterion (default damping)")
+    g.add_argument(
+        "--spillover",
+        choices=SPILLOVER,
+        help="robust (default): stage 2 designed against beam-theory modes beyond the identified ones; off",
+    )
+    g.add_argument(
+        "--spillover-damping", type=float, metavar="ZETA", help="damping ratio assumed for the unmodelled modes"
+    )
+    g.add_argument("--spillover-modes", type=int, metavar="N", help="modes of the extrapolated link (default >= 12)")
     parser.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
 
 

@@ -28,6 +28,7 @@ from flexlink.design.piezo import PiezoDesign, Stage2Poles, bandpass_bank, desig
 from flexlink.design.sampled import SampledLoop, fast_pole_damping, sampled_loops
 from flexlink.design.servo import ServoDesign, design_servo
 from flexlink.design.spec import DesignError, DesignSpec
+from flexlink.design.spillover import RobustStage2, robust_stage2, spillover_report
 from flexlink.design.stage2_loops import SampledStage2
 from flexlink.design.switching import SwitchingDesign, design_switching
 from flexlink.design.tracking import damping_ratio
@@ -72,6 +73,8 @@ class DesignReport:
     mode_damping: tuple[ModeDamping, ...]
     margins: tuple[mg.LoopMargins, ...]
     sampled: tuple[SampledLoop, SampledLoop]
+    spillover: RobustStage2 | None = None
+    spillover_note: str = "off"
 
     @property
     def first_mode_poles(self) -> np.ndarray:
@@ -171,8 +174,19 @@ def design_controller(
     _check_sampled(sampled_loops(plant, probe), ts, servo.fast_pole_rad_s)
     fixed_outer = None if spec.outer_Kc is None else (spec.outer_Kc, spec.outer_lambda)
     outer = design_outer(ident, servo.parameters, fixed_outer, progress=progress)
-    sampled2 = SampledStage2(ident.piezo_ss(), bank, ts, spec.method)
-    piezo = design_kp(ident, bank, spec.kp_objective, spec.kp, poles_at=sampled2.poles)
+    robust, spill_loop, spill_note = bank, None, "off"
+    if spec.spillover == "robust":
+        try:
+            robust, spill_loop, _ = robust_stage2(
+                ident, bank, ts, spec.method, spec.spillover_modes, spec.spillover_damping
+            )
+        except ValueError as exc:
+            spill_note = f"beam-theory extrapolation unavailable ({exc}); stage 2 designed on the identified modes"
+        else:
+            spill_note = "robust"
+    sampled2 = SampledStage2(ident.piezo_ss(), robust, ts, spec.method)
+    admissible = None if spill_loop is None or spec.kp is not None else spill_loop.admissible
+    piezo = design_kp(ident, robust, spec.kp_objective, spec.kp, poles_at=sampled2.poles, admissible=admissible)
     params = ControllerParameters(
         servo=servo.parameters,
         outer=outer.parameters,
@@ -201,6 +215,9 @@ def design_controller(
     )
     sampled = sampled_loops(plant, params)
     _check_sampled(sampled, ts, servo.fast_pole_rad_s)
+    spillover = None
+    if spill_loop is not None:
+        spillover = spillover_report(spill_loop, piezo.parameters, bank, ts, spec.method, spec.spillover_damping)
     switching = None
     if with_switching:
         if progress:
@@ -225,6 +242,8 @@ def design_controller(
         mode_damping=modes,
         margins=loop_margins,
         sampled=sampled,
+        spillover=spillover,
+        spillover_note=spill_note,
     )
 
 

@@ -21,6 +21,7 @@ from flexlink.control.parameters import ServoParameters
 from flexlink.control.stages import Stage1, Stage2
 from flexlink.design.design import DesignReport
 from flexlink.design.outer import PAPER_OUTER
+from flexlink.design.report_spillover import spillover_lines
 from flexlink.design.sampled import fast_pole_damping
 from flexlink.design.servo import fit_servo_poles
 from flexlink.design.tracking import as_pairs
@@ -141,6 +142,11 @@ def report_dict(report: DesignReport) -> dict[str, object]:
             },
         },
         "mode_damping": [asdict(m) for m in report.mode_damping],
+        "spillover": (
+            {"status": report.spillover_note} | report.spillover.as_dict()
+            if report.spillover is not None
+            else {"status": report.spillover_note}
+        ),
         "margins": {m.name: m.as_dict() for m in report.margins},
         "sampled_loops": {
             loop.name: {"spectral_radius": loop.spectral_radius, "min_damping": loop.min_damping()}
@@ -240,9 +246,11 @@ def markdown(data: dict, figures: list[str]) -> str:
         "| mode | F_i(s) |",
         "|---|---|",
     ]
+    n_modes = len(data["mode_damping"])
     for i, f in enumerate(pz["filters"]):
         n, d = f["num"], f["den"]
-        lines.append(f"| {i + 1} | {n[0]:.5g} s / (s^2 + {d[1]:.5g} s + {d[2]:.6g}) |")
+        label = str(i + 1) if i < n_modes else f"shaping ({math.sqrt(d[2]):.4g} rad/s)"
+        lines.append(f"| {label} | {n[0]:.5g} s / (s^2 + {d[1]:.5g} s + {d[2]:.6g}) |")
     lines += [
         "",
         f"Signs: {pd_['filter_signs_from']}. K_p maximises the {pd_['objective']} objective on the root locus.",
@@ -269,6 +277,7 @@ def markdown(data: dict, figures: list[str]) -> str:
         "",
         "Stage 1's value for mode 1 is the least damped of the four first-mode poles.",
         "",
+        *spillover_lines(data["spillover"]),
         "## Margins",
         "",
         "| loop | stable gain multipliers | gain margin [dB] | phase margin [deg] at [rad/s] | min abs(1 + L) |",

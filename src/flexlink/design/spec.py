@@ -12,6 +12,7 @@ from dataclasses import dataclass, fields
 from flexlink.control.blocks import METHODS
 
 KP_OBJECTIVES = ("damping", "decay")
+SPILLOVER = ("robust", "off")
 
 
 class DesignError(ValueError):
@@ -41,6 +42,12 @@ class DesignSpec:
     neither); ``kp`` fixes the stage-2 gain instead of choosing it by ``kp_objective``
     (``"damping"``: maximise the minimum damping ratio; ``"decay"``: maximise the
     slowest decay rate ``min |Re p|``).
+
+    ``spillover = "robust"`` (default) designs stage 2 against the modes beyond the
+    identified ones (``flexlink.design.spillover``): beam-theory extrapolation to
+    ``spillover_modes`` modes (default at least 12, covering 3x the last identified
+    frequency), their damping ``spillover_damping`` (default: the last identified
+    ratio held); ``"off"`` is the plain design on the identified modes.
     """
 
     sample_time_s: float = 1e-3
@@ -54,6 +61,9 @@ class DesignSpec:
     outer_lambda: float | None = None
     kp: float | None = None
     kp_objective: str = "damping"
+    spillover: str = "robust"
+    spillover_damping: float | None = None
+    spillover_modes: int | None = None
 
     def __post_init__(self) -> None:
         if self.method not in METHODS:
@@ -87,6 +97,16 @@ class DesignSpec:
             if not math.isfinite(kp) or kp < 0:
                 raise ValueError(f"design.kp must be a finite gain >= 0, got {self.kp!r}")
             object.__setattr__(self, "kp", kp)
+        if self.spillover not in SPILLOVER:
+            raise ValueError(f"design.spillover must be one of {SPILLOVER}, got {self.spillover!r}")
+        if self.spillover_damping is not None:
+            zd = float(self.spillover_damping)
+            if not (math.isfinite(zd) and 0 < zd < 1):
+                raise ValueError(f"design.spillover_damping must be a damping ratio in (0, 1), got {zd!r}")
+            object.__setattr__(self, "spillover_damping", zd)
+        n = self.spillover_modes
+        if n is not None and (isinstance(n, bool) or not isinstance(n, int) or not 2 <= n <= 60):
+            raise ValueError(f"design.spillover_modes must be an integer in [2, 60], got {n!r}")
         if self.kp_objective not in KP_OBJECTIVES:
             raise ValueError(f"design.kp_objective must be one of {KP_OBJECTIVES}, got {self.kp_objective!r}")
 

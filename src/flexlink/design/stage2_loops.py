@@ -37,9 +37,23 @@ def discrete_bank(piezo: PiezoParameters, sample_time_s: float, method: str) -> 
 
 
 class SampledStage2:
-    """The sampled stage-2 loop of ``plant_v_tip`` (continuous ``V_p -> v_tip``) for any ``kp``."""
+    """The sampled stage-2 loop of ``plant_v_tip`` (continuous ``V_p -> v_tip``) for any ``kp``.
 
-    def __init__(self, plant_v_tip: ct.StateSpace, piezo: PiezoParameters, sample_time_s: float, method: str):
+    ``delay_samples = 1``: the command computed at ``t_k`` is applied at ``t_k+1`` (one
+    extra state holds it), as on a rig whose computation takes a sample.
+    """
+
+    def __init__(
+        self,
+        plant_v_tip: ct.StateSpace,
+        piezo: PiezoParameters,
+        sample_time_s: float,
+        method: str,
+        delay_samples: int = 0,
+    ):
+        if delay_samples not in (0, 1):
+            raise ValueError(f"delay_samples must be 0 or 1, got {delay_samples!r}")
+        self.delay = delay_samples
         a, b, c = (np.asarray(m, dtype=float) for m in (plant_v_tip.A, plant_v_tip.B, plant_v_tip.C))
         self.ts = sample_time_s
         self.phi, self.gam = zoh(a, b, sample_time_s)
@@ -49,6 +63,12 @@ class SampledStage2:
 
     def matrix(self, kp: float) -> np.ndarray:
         """One-sample transition at gain ``kp`` (module docstring)."""
+        if self.delay:
+            n, nf = self.phi.shape[0], self.af.shape[0]
+            top = np.hstack([self.phi, np.zeros((n, nf)), self.gam])
+            mid = np.hstack([self.bf @ self.c, self.af, np.zeros((nf, 1))])
+            low = np.hstack([-kp * self.df @ self.c, -kp * self.cf, np.zeros((1, 1))])
+            return np.vstack([top, mid, low])
         top = np.hstack([self.phi - kp * self.gam @ self.df @ self.c, -kp * self.gam @ self.cf])
         bottom = np.hstack([self.bf @ self.c, self.af])
         return np.vstack([top, bottom])
