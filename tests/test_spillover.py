@@ -98,3 +98,19 @@ def test_design_without_shaping_would_be_unstable_at_the_chosen_gain():
     kp = paper_report().parameters.piezo.kp
     bank = filter_bank(paper_identified_link(), 1e-3)
     assert np.max(loops.poles(loops.stage2_closed_loop(g, bank, kp)).real) > 0
+
+
+def test_every_design_is_verified_on_twelve_modes_and_the_verdict_matches_python_control():
+    rep = paper_report()
+    v = rep.verification
+    assert v is not None and v.n_modes >= 12 and v.stable
+    ext = extrapolated_plant(paper_identified_link())
+    g = loops.stage2_plant_rig(ext.plant)
+    # independent: eigenvalues of python-control's feedback of the extended plant and the continuous bank
+    closed = ct.feedback(g, ct.ss(loops.filter_bank(rep.parameters.piezo)), sign=-1)
+    assert np.max(np.linalg.eigvals(np.asarray(closed.A)).real) < 0
+    s1 = loops.poles(loops.stage1_closed_loop_plant(ext.plant, rep.parameters))
+    assert np.max(s1[np.abs(s1) > 1e-7].real) < 0
+    # the stage-2 damping it reports for mode 5 is that of the continuation
+    damping = mode_damping_by_continuation(g, rep.parameters.piezo, rep.parameters.piezo.kp, ext.omega_rad_s[:6])
+    np.testing.assert_allclose(v.stage2[:6], damping, rtol=0.05)

@@ -148,6 +148,16 @@ def run_design(args: argparse.Namespace) -> int:
     data = write_report(report, out, None if args.no_figures else _pyplot())
     p = report.parameters
     print(f"model {extras.name}: wrote controller.toml, design.json, design.md to {out}")
+    v = data["verification"]
+    if v.get("stable") is None:
+        print(f"warning: not checked on an extended link ({v['status']})")
+    elif v["stable"]:
+        print(f"checked on the {v['n_modes']}-mode beam-theory extension of the model: both stages stable")
+    else:
+        print(
+            f"WARNING: on the {v['n_modes']}-mode beam-theory extension of the model a stage is unstable "
+            "(see design.md, 'Check on the extended link'); do not run this controller on the rig"
+        )
     print(
         f"servo a = {report.servo.fast_pole_rad_s:.5g}, b = {report.servo.dominant_pole_rad_s:.5g} rad/s; "
         f"outer Kc = {p.outer.Kc:.4g}, lambda = {p.outer.lam:.4g} (criterion {report.outer.criterion_per_s:.3g} 1/s, "

@@ -28,10 +28,11 @@ from flexlink.design.piezo import PiezoDesign, Stage2Poles, bandpass_bank, desig
 from flexlink.design.sampled import SampledLoop, fast_pole_damping, sampled_loops
 from flexlink.design.servo import ServoDesign, design_servo
 from flexlink.design.spec import DesignError, DesignSpec
-from flexlink.design.spillover import RobustStage2, robust_stage2, spillover_report
+from flexlink.design.spillover import RobustStage2, extrapolated_plant, robust_stage2, spillover_report
 from flexlink.design.stage2_loops import SampledStage2
 from flexlink.design.switching import SwitchingDesign, design_switching
 from flexlink.design.tracking import damping_ratio
+from flexlink.design.verify import Verification, verify
 from flexlink.model.identified import IdentifiedLink
 from flexlink.model.plant import FlexibleLinkPlant
 from flexlink.model.platform import plant_from_identified
@@ -75,6 +76,8 @@ class DesignReport:
     sampled: tuple[SampledLoop, SampledLoop]
     spillover: RobustStage2 | None = None
     spillover_note: str = "off"
+    verification: Verification | None = None
+    verification_note: str = ""
 
     @property
     def first_mode_poles(self) -> np.ndarray:
@@ -174,15 +177,17 @@ def design_controller(
     _check_sampled(sampled_loops(plant, probe), ts, servo.fast_pole_rad_s)
     fixed_outer = None if spec.outer_Kc is None else (spec.outer_Kc, spec.outer_lambda)
     outer = design_outer(ident, servo.parameters, fixed_outer, progress=progress)
+    try:
+        ext = extrapolated_plant(ident, spec.spillover_modes, spec.spillover_damping)
+        ext_note = ""
+    except ValueError as exc:
+        ext, ext_note = None, f"beam-theory extrapolation unavailable: {exc}"
     robust, spill_loop, spill_note = bank, None, "off"
     if spec.spillover == "robust":
-        try:
-            robust, spill_loop, _ = robust_stage2(
-                ident, bank, ts, spec.method, spec.spillover_modes, spec.spillover_damping
-            )
-        except ValueError as exc:
-            spill_note = f"beam-theory extrapolation unavailable ({exc}); stage 2 designed on the identified modes"
+        if ext is None:
+            spill_note = f"{ext_note}; stage 2 designed on the identified modes only"
         else:
+            robust, spill_loop = robust_stage2(ident, bank, ext, ts, spec.method)
             spill_note = "robust"
     sampled2 = SampledStage2(ident.piezo_ss(), robust, ts, spec.method)
     admissible = None if spill_loop is None or spec.kp is not None else spill_loop.admissible
@@ -218,6 +223,7 @@ def design_controller(
     spillover = None
     if spill_loop is not None:
         spillover = spillover_report(spill_loop, piezo.parameters, bank, ts, spec.method, spec.spillover_damping)
+    verification = verify(ext, params) if ext is not None else None
     switching = None
     if with_switching:
         if progress:
@@ -244,6 +250,8 @@ def design_controller(
         sampled=sampled,
         spillover=spillover,
         spillover_note=spill_note,
+        verification=verification,
+        verification_note=ext_note,
     )
 
 

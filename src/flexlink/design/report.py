@@ -21,7 +21,7 @@ from flexlink.control.parameters import ServoParameters
 from flexlink.control.stages import Stage1, Stage2
 from flexlink.design.design import DesignReport
 from flexlink.design.outer import PAPER_OUTER
-from flexlink.design.report_spillover import spillover_lines
+from flexlink.design.report_spillover import spillover_lines, verification_lines
 from flexlink.design.sampled import fast_pole_damping
 from flexlink.design.servo import fit_servo_poles
 from flexlink.design.tracking import as_pairs
@@ -142,6 +142,11 @@ def report_dict(report: DesignReport) -> dict[str, object]:
             },
         },
         "mode_damping": [asdict(m) for m in report.mode_damping],
+        "verification": (
+            report.verification.as_dict()
+            if report.verification is not None
+            else {"stable": None, "status": report.verification_note}
+        ),
         "spillover": (
             {"status": report.spillover_note} | report.spillover.as_dict()
             if report.spillover is not None
@@ -278,6 +283,7 @@ def markdown(data: dict, figures: list[str]) -> str:
         "Stage 1's value for mode 1 is the least damped of the four first-mode poles.",
         "",
         *spillover_lines(data["spillover"]),
+        *verification_lines(data["verification"]),
         "## Margins",
         "",
         "| loop | stable gain multipliers | gain margin [dB] | phase margin [deg] at [rad/s] | min abs(1 + L) |",

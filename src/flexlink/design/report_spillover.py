@@ -53,3 +53,28 @@ def spillover_lines(sp: dict[str, object]) -> list[str]:
         "",
     ]
     return lines
+
+
+def verification_lines(v: dict[str, object]) -> list[str]:
+    """Markdown lines for ``design.json``'s ``verification`` entry."""
+    lines = ["## Check on the extended link", ""]
+    if v.get("stable") is None:
+        return [*lines, f"Not checked ({v.get('status')}).", ""]
+
+    def yn(flag: bool) -> str:
+        return "stable" if flag else "UNSTABLE"
+
+    lines += [
+        f"The designed controller on the {v['n_modes']}-mode beam-theory extension of the model: stage 1 "
+        f"{yn(v['stage1_stable'])}; stage 2 {yn(v['stage2_stable_continuous'])} (continuous), "
+        f"{yn(v['stage2_stable_sampled'])} (sampled), {yn(v['stage2_stable_sampled_delayed'])} (sampled, one "
+        "sample of delay).",
+        "",
+        "| mode | w [rad/s] | open loop | stage 1 | stage 2 |",
+        "|---|---|---|---|---|",
+    ]
+    for m in v["modes"]:
+        lines.append(
+            f"| {m['mode']} | {m['omega_rad_s']:.4g} | {m['open_loop']:.4f} | {m['stage1']:.4f} | {m['stage2']:.4f} |"
+        )
+    return [*lines, ""]

@@ -231,17 +231,11 @@ class RobustStage2:
 
 
 def robust_stage2(
-    ident: IdentifiedLink,
-    bank: PiezoParameters,
-    sample_time_s: float,
-    method: str,
-    n_modes: int | None = None,
-    damping: float | None = None,
-) -> tuple[PiezoParameters, SpilloverLoop, Extrapolation]:
-    """The shaped bank and its constraint loop (module docstring); ``ValueError`` if beam theory cannot fit."""
-    ext = extrapolated_plant(ident, n_modes, damping)
+    ident: IdentifiedLink, bank: PiezoParameters, ext: Extrapolation, sample_time_s: float, method: str
+) -> tuple[PiezoParameters, SpilloverLoop]:
+    """The shaped bank and its constraint loop on the extended link ``ext`` (module docstring)."""
     shaped = shaped_bank(bank, ext, float(ident.omega_rad_s[-1]))
-    return shaped, SpilloverLoop(ext, shaped, sample_time_s, method), ext
+    return shaped, SpilloverLoop(ext, shaped, sample_time_s, method)
 
 
 def spillover_report(
