@@ -118,7 +118,11 @@ def test_report_and_figures(study):
 
 def test_command_writes_outputs(tmp_path, monkeypatch):
     monkeypatch.setattr(
-        robustness, "quick_grid", lambda: RobustnessGrid((MU0,), (4,), duration_s=4.0, truth=TruthRig())
+        robustness,
+        "quick_grid",
+        lambda physical=None, controller=None: RobustnessGrid(
+            (MU0,), (4,), duration_s=4.0, truth=TruthRig(physical=physical), controller=controller
+        ),
     )
     parser = argparse.ArgumentParser()
     add_arguments(parser)
@@ -126,6 +130,18 @@ def test_command_writes_outputs(tmp_path, monkeypatch):
     assert run(args) == 0
     data = json.loads((tmp_path / "out" / "robustness.json").read_text())
     assert set(REQUIRED) <= set(data["cases"][0])
+    assert data["controller"] == "paper" and data["controller_kp"] == 153.0
+    # side by side: the paper's K_p = 153 loses stage 2 from 6 modes on; the robust design keeps it
+    rows = {(r["controller"], r["n_modes"]): r for r in data["side_by_side"]}
+    g6 = loops.stage2_plant_rig(physical_platform(paper_physical_parameters().replace(n_modes=6)))
+    paper_cl = ct.feedback(g6, ct.ss(loops.filter_bank(paper_controller_parameters().piezo)), sign=-1)
+    assert np.max(np.linalg.eigvals(np.asarray(paper_cl.A)).real) > 0
+    assert not rows[("paper (eqs. 22-27)", 6)]["stage2_stable"]
+    for n in (6, 8, 12):
+        r = rows[("flexlink robust design", n)]
+        assert r["stage1_stable"] and r["stage2_stable"] and r["stage2_sampled_stable"]
+        assert r["stage2_identified_min_damping"] >= 0.06
+    assert "side by side" in (tmp_path / "out" / "robustness.md").read_text()
     for name in ("robustness.md", "robustness_poles.png", "robustness_settling.png"):
         assert (tmp_path / "out" / name).stat().st_size > 0
     with pytest.raises(ValueError, match="workers"):

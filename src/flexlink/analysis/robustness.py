@@ -56,6 +56,12 @@ class RobustnessGrid:
     reference_rad: float = 0.5
     duration_s: float = 25.0
     truth: TruthRig = field(default_factory=TruthRig)
+    controller: ControllerParameters | None = None
+    """The controller studied (None: the paper's, eqs. 22-27)."""
+
+    @property
+    def studied_controller(self) -> ControllerParameters:
+        return self.controller or paper_controller_parameters()
 
     def __post_init__(self) -> None:
         mus = tuple(float(m) for m in self.tip_mass_ratios)
@@ -74,16 +80,18 @@ class RobustnessGrid:
         return [(mu, n) for mu in self.tip_mass_ratios for n in self.n_modes]
 
 
-def default_grid() -> RobustnessGrid:
-    """8 payloads x 5 mode counts (40 moves of 25 s)."""
-    mu0 = nominal_tip_mass_ratio()
-    return RobustnessGrid((0.0, mu0, 0.05, 0.1, 0.2, 0.5, 1.0, 2.0), (4, 6, 8, 10, 12))
+def default_grid(physical=None, controller: ControllerParameters | None = None) -> RobustnessGrid:
+    """8 payloads x 5 mode counts (40 moves of 25 s); ``physical``: the link (default the paper's)."""
+    mu0 = nominal_tip_mass_ratio() if physical is None else physical.tip_mass_ratio
+    mus = tuple(sorted({0.0, mu0, 0.05, 0.1, 0.2, 0.5, 1.0, 2.0}))
+    return RobustnessGrid(mus, (4, 6, 8, 10, 12), truth=TruthRig(physical=physical), controller=controller)
 
 
-def quick_grid() -> RobustnessGrid:
+def quick_grid(physical=None, controller: ControllerParameters | None = None) -> RobustnessGrid:
     """4 payloads x 2 mode counts, 15 s moves (a smoke run)."""
-    mu0 = nominal_tip_mass_ratio()
-    return RobustnessGrid((0.0, mu0, 0.5, 1.0), (4, 10), duration_s=15.0)
+    mu0 = nominal_tip_mass_ratio() if physical is None else physical.tip_mass_ratio
+    mus = tuple(sorted({0.0, mu0, 0.5, 1.0}))
+    return RobustnessGrid(mus, (4, 10), duration_s=15.0, truth=TruthRig(physical=physical), controller=controller)
 
 
 def _nan_to_none(value: float) -> float | None:
@@ -142,7 +150,7 @@ def linear_case(plant, params: ControllerParameters, delay_samples: int = 0) -> 
 
 def run_case(tip_mass_ratio: float, n_modes: int, grid: RobustnessGrid) -> dict[str, object]:
     """One case of the study (picklable entry point of the worker processes)."""
-    params = paper_controller_parameters()
+    params = grid.studied_controller
     rig = truth_rig(grid.truth, n_modes=n_modes, tip_mass_ratio=tip_mass_ratio)
     out: dict[str, object] = {"tip_mass_ratio": float(tip_mass_ratio), "n_modes": int(n_modes)}
     out |= linear_case(rig.plant, params, rig.command_delay_samples)
@@ -163,7 +171,7 @@ def run_case(tip_mass_ratio: float, n_modes: int, grid: RobustnessGrid) -> dict[
 
 def simultaneous_checks(grid: RobustnessGrid) -> list[dict[str, object]]:
     """Both stages at once vs sequential: nominal payload (4 modes and most modes) and the heaviest payload."""
-    params = paper_controller_parameters()
+    params = grid.studied_controller
     mu0 = nominal_tip_mass_ratio()
     base = grid.truth.physical or paper_physical_parameters()
     cases = [(mu0, 4), (mu0, max(grid.n_modes)), (max(grid.tip_mass_ratios), 4)]
@@ -176,7 +184,7 @@ def simultaneous_checks(grid: RobustnessGrid) -> list[dict[str, object]]:
 
 def stage2_gain_ranges(grid: RobustnessGrid) -> list[dict[str, float]]:
     """Stable ``K_p`` interval of stage 2 at the nominal payload for each mode count (``[0, 0]``: none)."""
-    params = paper_controller_parameters()
+    params = grid.studied_controller
     base = grid.truth.physical or paper_physical_parameters()
     mu0 = nominal_tip_mass_ratio()
     out = []
@@ -209,6 +217,7 @@ class RobustnessStudy:
     def as_dict(self) -> dict[str, object]:
         g = asdict(self.grid)
         g["truth"] = {k: v for k, v in g["truth"].items() if k != "physical"}
+        g.pop("controller", None)
         return {
             "grid": g,
             "nominal_tip_mass_ratio": self.nominal_tip_mass_ratio,
@@ -258,7 +267,7 @@ def run_study(
         simultaneous=simultaneous,
         stage2_kp_ranges=kp_ranges,
         nominal_tip_mass_ratio=nominal_tip_mass_ratio(),
-        controller_kp=paper_controller_parameters().piezo.kp,
+        controller_kp=grid.studied_controller.piezo.kp,
         V_p_max=(grid.truth.physical or paper_physical_parameters()).V_p_max,
     )
 

@@ -21,7 +21,7 @@ from flexlink.control.parameters import ControllerParameters
 from flexlink.design.spillover import Extrapolation, SpilloverLoop
 
 
-def _paired_damping(closed: np.ndarray, omegas: np.ndarray, zetas: np.ndarray) -> np.ndarray:
+def paired_damping(closed: np.ndarray, omegas: np.ndarray, zetas: np.ndarray) -> np.ndarray:
     """Damping of the closed-loop pole paired with each open-loop mode ``-z w + j w sqrt(1 - z^2)``."""
     up = closed[closed.imag > 1e-9]
     targets = -zetas * omegas + 1j * omegas * np.sqrt(1.0 - zetas**2)
@@ -84,9 +84,9 @@ def verify(ext: Extrapolation, params: ControllerParameters) -> Verification:
         omega_rad_s=w,
         open_loop=z,
         stage1_stable=bool(np.max(s1.real) < 0),
-        stage1=_paired_damping(s1, w, z),
+        stage1=paired_damping(s1, w, z),
         stage2_stable=bool(np.max(s2.real) < 0),
         stage2_sampled_stable=bool(np.max(loop.loop.poles(kp).real) < 0),
         stage2_delayed_stable=bool(np.max(loop.delayed.poles(kp).real) < 0),
-        stage2=_paired_damping(s2, w, z),
+        stage2=paired_damping(s2, w, z),
     )
