@@ -44,7 +44,9 @@ def stiff_link(freqs: tuple[float, ...] = STIFF, zeta: float = 0.003) -> Identif
 
 @functools.cache
 def design_json(freqs: tuple[float, ...], method: str) -> dict:
-    rep = design_controller(stiff_link(freqs), spec=DesignSpec(sample_time_s=TS, method=method), with_switching=False)
+    # the discretisation's reach on its own (the spillover constraint is tested in test_spillover.py)
+    spec = DesignSpec(sample_time_s=TS, method=method, spillover="off")
+    rep = design_controller(stiff_link(freqs), spec=spec, with_switching=False)
     return json.loads(json.dumps(report_dict(rep)))
 
 

@@ -114,3 +114,26 @@ def test_every_design_is_verified_on_twelve_modes_and_the_verdict_matches_python
     # the stage-2 damping it reports for mode 5 is that of the continuation
     damping = mode_damping_by_continuation(g, rep.parameters.piezo, rep.parameters.piezo.kp, ext.omega_rad_s[:6])
     np.testing.assert_allclose(v.stage2[:6], damping, rtol=0.05)
+
+
+def test_sampled_loop_response_in_margins_figure_matches_python_control():
+    from flexlink.design.figures_loops import _sampled_stage2, _unwrapped_deg
+
+    rep = paper_report()
+    p = rep.parameters
+    w = np.array([5.0, 50.0, 300.0])
+    got = _sampled_stage2(rep, w)
+    # independent: python-control's discrete frequency response of the same series connection
+    ts = p.sample_time_s
+    plant = ct.c2d(rep.ident.piezo_ss(), ts, "zoh")
+    from flexlink.control.stages import Stage2
+
+    bank = None
+    for f in Stage2.from_continuous(p.piezo, ts, p.method).filters:
+        block = ct.ss(f.as_tf(ts))
+        bank = block if bank is None else ct.parallel(bank, block)
+    ref = ct.frequency_response(ct.series(plant, p.piezo.kp * bank), w)
+    np.testing.assert_allclose(got, np.asarray(ref.complex).ravel(), rtol=1e-6)
+    # unwrapping: no jump larger than 180 deg between neighbouring samples
+    dense = _sampled_stage2(rep, np.geomspace(1.0, 3000.0, 4000))
+    assert np.max(np.abs(np.diff(_unwrapped_deg(dense)))) < 180.0

@@ -11,8 +11,8 @@ from pathlib import Path
 
 import numpy as np
 
-from flexlink.design import margins as mg
 from flexlink.design.design import DesignReport
+from flexlink.design.figures_loops import fig_margins
 from flexlink.design.outer import PAPER_OUTER, Stage1Poles, stage1_matrix
 from flexlink.design.piezo import objective, stage2_matrix
 from flexlink.design.switching import stage1_only_run
@@ -230,40 +230,6 @@ def fig_step(report: DesignReport, plt):
     return fig
 
 
-def fig_margins(report: DesignReport, plt):
-    p = report.parameters
-    loops = [
-        ("servo (at V_c)", mg.servo_loop(p.servo, report.ident.motor_gain, report.ident.motor_pole)),
-        ("outer (at theta_m*)", mg.outer_loop(report.ident, p.servo, p.outer)),
-        ("stage 2 (at V_p)", mg.stage2_loop(report.ident, p.piezo)),
-    ]
-    fig, axes = plt.subplots(2, 3, figsize=(13, 6.5), sharex="col")
-    for col, ((name, loop), m) in enumerate(zip(loops, report.margins, strict=True)):
-        w = mg.frequency_grid(loop)
-        resp = mg.frequency_response(loop, w)
-        axes[0, col].semilogx(w, 20 * np.log10(np.abs(resp)), lw=0.9)
-        axes[0, col].axhline(0, color="k", lw=0.6)
-        axes[1, col].semilogx(w, -np.degrees(np.mod(-np.angle(resp), 2 * np.pi)), lw=0.9)
-        axes[1, col].axhline(-180, color="0.6", lw=0.7, ls="--")
-        axes[1, col].set_ylim(-365, 5)
-        axes[1, col].set_yticks([-360, -270, -180, -90, 0])
-        if math.isfinite(m.crossover_rad_s):
-            for ax in axes[:, col]:
-                ax.axvline(m.crossover_rad_s, color="r", ls=":", lw=1)
-        gm = "unbounded" if not math.isfinite(m.gain_margin_db) else f"{m.gain_margin_db:.1f} dB"
-        axes[0, col].set_title(
-            f"{name}\nPM {m.phase_margin_deg:.1f}° at {m.crossover_rad_s:.3g} rad/s, GM {gm}", fontsize=9
-        )
-        axes[0, col].set_ylabel("|L| [dB]")
-        axes[1, col].set_ylabel("phase of L [deg], in [-360, 0]")
-        axes[1, col].set_xlabel("frequency [rad/s]")
-        for ax in axes[:, col]:
-            ax.grid(alpha=0.3, which="both")
-    fig.suptitle("Loop frequency responses (red: gain crossover setting the phase margin)")
-    fig.tight_layout()
-    return fig
-
-
 FIGURES = {
     "step_response.png": fig_step,
     "stage1_root_locus.png": fig_stage1_locus,
@@ -271,7 +237,7 @@ FIGURES = {
     "stage2_root_locus.png": fig_stage2_locus,
     "stage2_kp.png": fig_stage2_kp,
     "pole_maps.png": fig_pole_map,
-    "margins.png": fig_margins,
+    "margins.png": fig_margins,  # flexlink.design.figures_loops
 }
 
 

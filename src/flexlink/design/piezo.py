@@ -187,9 +187,12 @@ def design_kp(
                 + (" or relax the spillover margin" if admissible is not None else "")
             )
         lo, hi = grid[max(best - 1, 0)], grid[min(best + 1, grid.size - 1)]
-        res = minimize_scalar(
-            lambda k: -score(k), bounds=(lo, hi), method="bounded", options={"xatol": 1e-6 * grid[best]}
-        )
+
+        def cost(k: float) -> float:
+            value = score(k)
+            return -value if math.isfinite(value) else 1e6
+
+        res = minimize_scalar(cost, bounds=(lo, hi), method="bounded", options={"xatol": 1e-6 * grid[best]})
         kp = float(res.x) if -res.fun >= values[best] else float(grid[best])
         fixed = False
     stable = stable_range(poles_at, kp, 1e3 * scale)

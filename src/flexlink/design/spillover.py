@@ -34,6 +34,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from flexlink.control.bandpass import check_reach
 from flexlink.control.parameters import PiezoParameters
 from flexlink.design.stage2_loops import SampledStage2, sampled_mode_damping, stable_range
 from flexlink.model.calibrate import calibrate
@@ -95,12 +96,24 @@ def narrow_bandpass(omega_rad_s: float, sign: float) -> tuple[tuple[float, float
     return (math.copysign(bw, sign), 0.0), (1.0, bw, omega_rad_s**2)
 
 
-def shaped_bank(bank: PiezoParameters, ext: Extrapolation, w_last: float) -> PiezoParameters:
-    """``bank`` plus a narrow band-pass per extrapolated mode up to ``COVER_RATIO * w_last`` and the next one."""
+def shaped_bank(
+    bank: PiezoParameters, ext: Extrapolation, w_last: float, sample_time_s: float, method: str
+) -> PiezoParameters:
+    """``bank`` plus a narrow band-pass per extrapolated mode up to ``COVER_RATIO * w_last`` and the next one.
+
+    Only filters within the sampled filters' reach (``control.bandpass.check_reach``) are added.
+    """
     w_extra = ext.omega_rad_s[ext.n_identified :]
     n_extra = ext.piezo_residue[ext.n_identified :]
     count = min(int(np.sum(w_extra <= COVER_RATIO * w_last)) + 1, w_extra.size)
-    extra = [narrow_bandpass(w, n) for w, n in zip(w_extra[:count], n_extra[:count], strict=True)]
+    extra = []
+    for w, n in zip(w_extra[:count], n_extra[:count], strict=True):
+        f = narrow_bandpass(w, n)
+        try:
+            check_reach(*f, sample_time_s, method)
+        except ValueError:
+            break
+        extra.append(f)
     return PiezoParameters(filters=tuple(bank.filters) + tuple(extra), kp=bank.kp)
 
 
@@ -234,7 +247,7 @@ def robust_stage2(
     ident: IdentifiedLink, bank: PiezoParameters, ext: Extrapolation, sample_time_s: float, method: str
 ) -> tuple[PiezoParameters, SpilloverLoop]:
     """The shaped bank and its constraint loop on the extended link ``ext`` (module docstring)."""
-    shaped = shaped_bank(bank, ext, float(ident.omega_rad_s[-1]))
+    shaped = shaped_bank(bank, ext, float(ident.omega_rad_s[-1]), sample_time_s, method)
     return shaped, SpilloverLoop(ext, shaped, sample_time_s, method)
 
 
