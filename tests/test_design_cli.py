@@ -66,6 +66,7 @@ def test_design_writes_controller_json_report_and_figures(designed):
             "margins.png",
             "outer_criterion.png",
             "pole_maps.png",
+            "spillover_root_locus.png",
             "stage1_root_locus.png",
             "stage2_kp.png",
             "stage2_root_locus.png",

@@ -126,7 +126,11 @@ def _design_spec(reader: TableReader | None) -> DesignSpec:
     for name in names:
         if not reader.has(name):
             continue
-        values[name] = reader.string(name) if name in ("method", "kp_objective", "spillover") else reader.number(name)
+        values[name] = (
+            reader.string(name)
+            if name in ("method", "kp_objective", "spillover", "outer_constraint")
+            else reader.number(name)
+        )
         if name == "spillover_modes" and float(values[name]).is_integer():
             values[name] = int(values[name])
     try:

@@ -25,7 +25,7 @@ from flexlink.config.model_file import ModelExtras, plant_from_model, resolve_mo
 from flexlink.control.controller import TwoStageController
 from flexlink.control.parameters import ControllerParameters
 from flexlink.design.design import DesignReport, design_controller
-from flexlink.design.spec import KP_OBJECTIVES, SPILLOVER
+from flexlink.design.spec import KP_OBJECTIVES, OUTER_CONSTRAINTS, SPILLOVER
 from flexlink.model.identified import IdentifiedLink
 from flexlink.sim.metrics import run_metrics
 from flexlink.sim.result import SimulationResult
@@ -44,6 +44,7 @@ _SPEC_OPTIONS = {
     "kp": "kp",
     "kp_objective": "kp_objective",
     "spillover": "spillover",
+    "outer_constraint": "outer_constraint",
     "spillover_damping": "spillover_damping",
     "spillover_modes": "spillover_modes",
 }
@@ -84,6 +85,12 @@ def add_design_arguments(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--outer-lambda", type=float, metavar="L", help="fix lambda [1/s] (with --outer-kc)")
     g.add_argument("--kp", type=float, help="fix the stage-2 gain instead of choosing it on the root locus")
     g.add_argument("--kp-objective", choices=KP_OBJECTIVES, help="K_p criterion (default damping)")
+    g.add_argument(
+        "--outer-constraint",
+        choices=OUTER_CONSTRAINTS,
+        help="paper (default): the optimised C(s) overshoots the tip and drives the motor no more than the paper's "
+        "pair; off: the first-mode criterion alone",
+    )
     g.add_argument(
         "--spillover",
         choices=SPILLOVER,

@@ -24,6 +24,7 @@ import numpy as np
 from flexlink.control.parameters import ControllerParameters, OuterLoopParameters
 from flexlink.design import margins as mg
 from flexlink.design.outer import FIRST, OuterDesign, design_outer, stage1_poles
+from flexlink.design.outer_constraint import MoveConstraint, MoveMetrics
 from flexlink.design.piezo import PiezoDesign, Stage2Poles, bandpass_bank, design_kp, filter_bank
 from flexlink.design.sampled import SampledLoop, fast_pole_damping, sampled_loops
 from flexlink.design.servo import ServoDesign, design_servo
@@ -78,6 +79,7 @@ class DesignReport:
     spillover_note: str = "off"
     verification: Verification | None = None
     verification_note: str = ""
+    move: tuple[MoveMetrics, MoveConstraint] | None = None
 
     @property
     def first_mode_poles(self) -> np.ndarray:
@@ -111,6 +113,8 @@ def _check_sampled(sampled: tuple[SampledLoop, SampledLoop], ts: float, fast_pol
         )
 
 
+MOVE_HORIZON_BT = 60.0
+"""The move checked by the outer-loop constraint lasts ``MOVE_HORIZON_BT / b`` (6.7 s on the paper's link)."""
 MIN_MODE_TO_SERVO = 1e-3
 """Refuse a first mode slower than ``MIN_MODE_TO_SERVO`` times the servo's dominant pole."""
 
@@ -176,7 +180,12 @@ def design_controller(
     )
     _check_sampled(sampled_loops(plant, probe), ts, servo.fast_pole_rad_s)
     fixed_outer = None if spec.outer_Kc is None else (spec.outer_Kc, spec.outer_lambda)
-    outer = design_outer(ident, servo.parameters, fixed_outer, progress=progress)
+    move = None
+    if fixed_outer is None and spec.outer_constraint == "paper":
+        move = MoveConstraint(plant, probe, spec.step_rad, MOVE_HORIZON_BT / servo.dominant_pole_rad_s)
+    outer = design_outer(
+        ident, servo.parameters, fixed_outer, progress=progress, admissible=None if move is None else move.admissible
+    )
     try:
         ext = extrapolated_plant(ident, spec.spillover_modes, spec.spillover_damping)
         ext_note = ""
@@ -252,6 +261,7 @@ def design_controller(
         spillover_note=spill_note,
         verification=verification,
         verification_note=ext_note,
+        move=None if move is None else (move.metrics(outer.parameters.Kc, outer.parameters.lam), move),
     )
 
 

@@ -13,6 +13,7 @@ import numpy as np
 
 from flexlink.design.design import DesignReport
 from flexlink.design.figures_loops import fig_margins
+from flexlink.design.figures_spillover import fig_spillover_locus
 from flexlink.design.outer import PAPER_OUTER, Stage1Poles, stage1_matrix
 from flexlink.design.piezo import objective, stage2_matrix
 from flexlink.design.switching import stage1_only_run
@@ -238,6 +239,7 @@ FIGURES = {
     "stage2_kp.png": fig_stage2_kp,
     "pole_maps.png": fig_pole_map,
     "margins.png": fig_margins,  # flexlink.design.figures_loops
+    "spillover_root_locus.png": fig_spillover_locus,  # flexlink.design.figures_spillover
 }
 
 
@@ -246,6 +248,8 @@ def write_figures(report: DesignReport, out_dir: Path, plt) -> list[str]:
     written = []
     for name, draw in FIGURES.items():
         if name == "step_response.png" and report.switching is None:
+            continue
+        if name == "spillover_root_locus.png" and report.spillover is None:
             continue
         fig = draw(report, plt)
         fig.savefig(out_dir / name, dpi=110)

@@ -158,12 +158,15 @@ def design_outer(
     servo: ServoParameters,
     fixed: tuple[float, float] | None = None,
     progress: Callable[[str, int, int], None] | None = None,
+    admissible: Callable[[float, float], bool] | None = None,
 ) -> OuterDesign:
     """Maximise the first-mode criterion over ``Kc, lambda > 0`` (or check ``fixed = (Kc, lambda)``).
 
     A log grid (``Kc k_1`` and ``lambda / w_1`` over four decades) finds the region,
     Nelder-Mead on ``log Kc, log lambda`` (so both stay positive) refines the best two
-    grid points.
+    grid points. ``admissible(Kc, lambda)``: a constraint (the move's tip overshoot and
+    peak voltage, ``outer_constraint``); it is evaluated only where the criterion beats
+    the best admissible value found so far (it cannot change the optimum elsewhere).
     """
     tracker = Stage1Poles(ident, servo)
     kc_scale, lam_scale = _scales(ident)
@@ -198,14 +201,33 @@ def design_outer(
             "(searched Kc k_1 and lambda/w_1 in [0.01, 100]); check the signs of coupling_gain and the motor model"
         )
 
-    def cost(x: np.ndarray) -> float:
-        return -tracker.criterion(math.exp(x[0]), math.exp(x[1]))
+    best_ok = [-math.inf]
 
-    best = None
-    for flat in np.argsort(grid, axis=None)[::-1][:2]:
+    def cost(x: np.ndarray) -> float:
+        kc, lam = math.exp(x[0]), math.exp(x[1])
+        value = tracker.criterion(kc, lam)
+        if admissible is None or value <= best_ok[0]:
+            return -value
+        if admissible(kc, lam):
+            best_ok[0] = value
+            return -value
+        return 1.0  # worse than any stable admissible point (those cost < 0)
+
+    starts = []
+    for flat in np.argsort(grid, axis=None)[::-1]:
         i, j = np.unravel_index(flat, grid.shape)
-        if grid[i, j] <= 0:
-            continue
+        if grid[i, j] <= 0 or len(starts) == 2:
+            break
+        if admissible is None or admissible(grid_kc[i], grid_lam[j]):
+            starts.append((i, j))
+            best_ok[0] = max(best_ok[0], grid[i, j])
+    if not starts:
+        raise DesignError(
+            "no outer loop C(s) on the search grid keeps the tip overshoot and peak motor voltage of the move "
+            "within the paper's pair's; use --outer-constraint off, or fix --outer-kc and --outer-lambda"
+        )
+    best = None
+    for i, j in starts:
         x0 = np.log([grid_kc[i], grid_lam[j]])
         res = minimize(cost, x0, method="Nelder-Mead", options={"xatol": 1e-4, "fatol": 1e-5, "maxfev": 300})
         if best is None or res.fun < best.fun:
@@ -215,4 +237,8 @@ def design_outer(
     if progress:
         progress("outer loop", total, total)
     kc, lam = (float(v) for v in np.exp(best.x))
-    return OuterDesign(OuterLoopParameters(kc, lam), -float(best.fun), False, paper, grid_kc, grid_lam, grid)
+    value = -float(best.fun)
+    if admissible is not None and not admissible(kc, lam):
+        i, j = starts[0]
+        kc, lam, value = float(grid_kc[i]), float(grid_lam[j]), float(grid[i, j])
+    return OuterDesign(OuterLoopParameters(kc, lam), value, False, paper, grid_kc, grid_lam, grid)

@@ -74,6 +74,21 @@ def _discrete_blocks(p) -> dict[str, object]:
     }
 
 
+def _move(report: DesignReport) -> dict[str, object] | None:
+    """The outer-loop move constraint: this design's and the paper's pair's linear move, and the bounds."""
+    if report.move is None:
+        return None
+    m, c = report.move
+    return {
+        "tip_overshoot_rad": m.tip_overshoot_rad,
+        "peak_V_m": m.peak_V_m,
+        "paper_tip_overshoot_rad": c.paper.tip_overshoot_rad,
+        "paper_peak_V_m": c.paper.peak_V_m,
+        "max_tip_overshoot_rad": c.max_overshoot,
+        "max_peak_V_m": c.max_V_m,
+    }
+
+
 def _identified_model(report: DesignReport) -> dict[str, object]:
     """The model the design was computed on (eqs. 21, 24, 26)."""
     ident = report.ident
@@ -128,6 +143,7 @@ def report_dict(report: DesignReport) -> dict[str, object]:
             "fixed": od.fixed,
             "first_mode_poles": as_pairs(report.first_mode_poles),
             "paper": {"Kc": PAPER_OUTER.Kc, "lambda": PAPER_OUTER.lam, "criterion_per_s": od.paper_criterion_per_s},
+            "move_constraint": _move(report),
         },
         "piezo_design": {
             "objective": pz.kp_objective,

@@ -13,6 +13,7 @@ from flexlink.control.blocks import METHODS
 
 KP_OBJECTIVES = ("damping", "decay")
 SPILLOVER = ("robust", "off")
+OUTER_CONSTRAINTS = ("paper", "off")
 
 
 class DesignError(ValueError):
@@ -43,6 +44,10 @@ class DesignSpec:
     (``"damping"``: maximise the minimum damping ratio; ``"decay"``: maximise the
     slowest decay rate ``min |Re p|``).
 
+    ``outer_constraint = "paper"`` (default) keeps the optimised ``C(s)`` to a move whose
+    tip overshoot and peak motor voltage are no larger than with the paper's pair
+    (``flexlink.design.outer_constraint``); ``"off"`` optimises the criterion alone.
+
     ``spillover = "robust"`` (default) designs stage 2 against the modes beyond the
     identified ones (``flexlink.design.spillover``): beam-theory extrapolation to
     ``spillover_modes`` modes (default at least 12, covering 3x the last identified
@@ -61,6 +66,7 @@ class DesignSpec:
     outer_lambda: float | None = None
     kp: float | None = None
     kp_objective: str = "damping"
+    outer_constraint: str = "paper"
     spillover: str = "robust"
     spillover_damping: float | None = None
     spillover_modes: int | None = None
@@ -97,6 +103,10 @@ class DesignSpec:
             if not math.isfinite(kp) or kp < 0:
                 raise ValueError(f"design.kp must be a finite gain >= 0, got {self.kp!r}")
             object.__setattr__(self, "kp", kp)
+        if self.outer_constraint not in OUTER_CONSTRAINTS:
+            raise ValueError(
+                f"design.outer_constraint must be one of {OUTER_CONSTRAINTS}, got {self.outer_constraint!r}"
+            )
         if self.spillover not in SPILLOVER:
             raise ValueError(f"design.spillover must be one of {SPILLOVER}, got {self.spillover!r}")
         if self.spillover_damping is not None:
