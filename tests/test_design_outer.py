@@ -52,8 +52,12 @@ def test_optimum_beats_the_paper_and_is_a_local_maximum():
     tracker = Stage1Poles(rep.ident, rep.parameters.servo)
     kc, lam = od.parameters.Kc, od.parameters.lam
     assert tracker.criterion(kc, lam) == pytest.approx(od.criterion_per_s, rel=1e-9)
+    # a local maximum among the pairs the move constraint (tip overshoot, peak V_m) admits
+    move = rep.move[1]
+    assert move.admissible(kc, lam)
     for dk, dl in ((1.03, 1), (1 / 1.03, 1), (1, 1.03), (1, 1 / 1.03), (1.03, 1.03), (1 / 1.03, 1 / 1.03)):
-        assert tracker.criterion(kc * dk, lam * dl) <= od.criterion_per_s * (1 + 1e-3)
+        better = tracker.criterion(kc * dk, lam * dl) > od.criterion_per_s * (1 + 1e-3)
+        assert not better or not move.admissible(kc * dk, lam * dl)
     # every stage-1 pole is stable and the criterion is the slowest first-mode decay
     assert np.max(rep.stage1_poles.real) < 0
     assert od.criterion_per_s == pytest.approx(np.min(-rep.first_mode_poles.real))
