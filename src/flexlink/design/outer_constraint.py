@@ -45,11 +45,12 @@ class MoveConstraint:
             sys = stage1_closed_loop_plant(plant, replace(params, outer=OuterLoopParameters(Kc=kc, lam=lam)))
             return (np.asarray(m, dtype=float) for m in (sys.A, sys.B, sys.C, sys.D))
 
-        a0, self.b, c0, self.d = parts(1e-300, 1e-300)
-        a1, _, c1, _ = parts(1.0, 1e-300)
-        a2, _, c2, _ = parts(1.0, 1.0)
-        self.a = (a0, a1 - a0, a2 - a1)
-        self.c = (c0, c1 - c0, c2 - c1)
+        # (Kc, Kc lambda) = (1, 1), (2, 1), (1, 2) fix the affine parts without tiny coefficients
+        a11, self.b, c11, self.d = parts(1.0, 1.0)
+        a21, _, c21, _ = parts(2.0, 0.5)
+        a12, _, c12, _ = parts(1.0, 2.0)
+        self.a = (a11 - (a21 - a11) - (a12 - a11), a21 - a11, a12 - a11)
+        self.c = (c11 - (c21 - c11) - (c12 - c11), c21 - c11, c12 - c11)
         self.step, self.dt = step_rad, horizon_s / STEPS
         self.paper = self.metrics(PAPER_OUTER.Kc, PAPER_OUTER.lam)
         self.max_overshoot = self.paper.tip_overshoot_rad + OVERSHOOT_TOL_FRACTION * step_rad
