@@ -46,9 +46,10 @@ def side_by_side(
 ) -> list[dict[str, object]]:
     """One row per controller and mode count (module docstring)."""
     rows = []
+    counts = sorted({max(int(n), n_identified) for n in n_modes})
     for name, params in controllers.items():
-        for n in n_modes:
-            plant = physical_platform(physical.replace(n_modes=max(n, n_identified)))
+        for n in counts:
+            plant = physical_platform(physical.replace(n_modes=n))
             case = linear_case(plant, params, delay_samples)
             s2 = loops.poles(loops.stage2_closed_loop(loops.stage2_plant_rig(plant), params.piezo))
             k = n_identified
