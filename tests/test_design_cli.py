@@ -57,7 +57,7 @@ def test_design_writes_controller_json_report_and_figures(designed):
     data = json.loads((out / "design.json").read_text())
     assert data["model"] == "two_modes"
     assert data["servo_design"]["settling_time_s"] == pytest.approx(0.6)
-    assert len(data["piezo"]["filters"]) == 2
+    assert len(data["piezo"]["filters"]) == 2 + data["spillover"]["shaping_filters"]
     assert load_controller_parameters(out / "controller.toml").piezo.kp == data["piezo"]["kp"]
     pngs = sorted(p.name for p in out.glob("*.png"))
     assert pngs == sorted(
@@ -65,6 +65,7 @@ def test_design_writes_controller_json_report_and_figures(designed):
             "margins.png",
             "outer_criterion.png",
             "pole_maps.png",
+            "spillover_root_locus.png",
             "stage1_root_locus.png",
             "stage2_kp.png",
             "stage2_root_locus.png",

@@ -35,7 +35,7 @@ from flexlink.config.setpoints import parse_setpoints
 from flexlink.control.controller import TwoStageController
 from flexlink.control.parameters import ControllerParameters
 from flexlink.design.design import DesignReport, design_controller
-from flexlink.design.spec import KP_OBJECTIVES
+from flexlink.design.spec import KP_OBJECTIVES, OUTER_CONSTRAINTS, SPILLOVER
 from flexlink.model.identified import IdentifiedLink
 from flexlink.sim.metrics import run_metrics
 from flexlink.sim.result import SimulationResult
@@ -54,6 +54,10 @@ _SPEC_OPTIONS = {
     "outer_lambda": "outer_lambda",
     "kp": "kp",
     "kp_objective": "kp_objective",
+    "spillover": "spillover",
+    "outer_constraint": "outer_constraint",
+    "spillover_damping": "spillover_damping",
+    "spillover_modes": "spillover_modes",
 }
 _SPEED_FIELDS = ("servo_dominant_pole_rad_s", "servo_settling_time_s", "initial_voltage_V")
 
@@ -92,6 +96,21 @@ def add_design_arguments(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--outer-lambda", type=float, metavar="L", help="fix lambda [1/s] (with --outer-kc)")
     g.add_argument("--kp", type=float, help="fix the stage-2 gain instead of choosing it on the root locus")
     g.add_argument("--kp-objective", choices=KP_OBJECTIVES, help="K_p criterion (default damping)")
+    g.add_argument(
+        "--outer-constraint",
+        choices=OUTER_CONSTRAINTS,
+        help="paper (default): the optimised C(s) overshoots the tip and drives the motor no more than the paper's "
+        "pair; off: the first-mode criterion alone",
+    )
+    g.add_argument(
+        "--spillover",
+        choices=SPILLOVER,
+        help="robust (default): stage 2 designed against beam-theory modes beyond the identified ones; off",
+    )
+    g.add_argument(
+        "--spillover-damping", type=float, metavar="ZETA", help="damping ratio assumed for the unmodelled modes"
+    )
+    g.add_argument("--spillover-modes", type=int, metavar="N", help="modes of the extrapolated link (default >= 12)")
     parser.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
 
 
@@ -123,12 +142,12 @@ def _spec_from_args(extras: ModelExtras, args: argparse.Namespace):
 
 
 def design_from_model(
-    ident: IdentifiedLink, extras: ModelExtras, args: argparse.Namespace | None = None
+    ident: IdentifiedLink, extras: ModelExtras, args: argparse.Namespace | None = None, progress=None
 ) -> DesignReport:
     """The design ``flexlink design`` computes for a loaded model."""
     spec = extras.design if args is None else _spec_from_args(extras, args)
     try:
-        return design_controller(ident, plant_from_model(ident, extras), spec, name=extras.name)
+        return design_controller(ident, plant_from_model(ident, extras), spec, name=extras.name, progress=progress)
     except ValueError as exc:
         message = with_option_names(str(exc), args)
         if message == str(exc):
@@ -136,12 +155,37 @@ def design_from_model(
         raise type(exc)(message) from None
 
 
+class _DesignProgress:
+    """A tqdm bar per design stage (outer-loop search, switching simulation), on stderr."""
+
+    def __init__(self) -> None:
+        self.bars: dict[str, object] = {}
+
+    def __call__(self, stage: str, done: int, total: int) -> None:
+        from tqdm import tqdm
+
+        bar = self.bars.get(stage)
+        if bar is None:
+            bar = self.bars[stage] = tqdm(total=total, desc=stage, leave=False)
+        bar.update(done - bar.n)
+        if done >= total:
+            bar.close()
+
+    def close(self) -> None:
+        for bar in self.bars.values():
+            bar.close()
+
+
 def run_design(args: argparse.Namespace) -> int:
     from flexlink.design.report import write_report
 
     out = check_output_dir(args.out)
     ident, extras = resolve_model(args.model)
-    report = design_from_model(ident, extras, args)
+    bars = _DesignProgress()
+    try:
+        report = design_from_model(ident, extras, args, progress=bars)
+    finally:
+        bars.close()
     out.mkdir(parents=True, exist_ok=True)
     save_controller_parameters(
         report.parameters,
@@ -152,6 +196,16 @@ def run_design(args: argparse.Namespace) -> int:
     data = write_report(report, out, None if args.no_figures else _pyplot())
     p = report.parameters
     print(f"model {extras.name}: wrote controller.toml, design.json, design.md to {out}")
+    v = data["verification"]
+    if v.get("stable") is None:
+        print(f"warning: not checked on an extended link ({v['status']})")
+    elif v["stable"]:
+        print(f"checked on the {v['n_modes']}-mode beam-theory extension of the model: both stages stable")
+    else:
+        print(
+            f"WARNING: on the {v['n_modes']}-mode beam-theory extension of the model a stage is unstable "
+            "(see design.md, 'Check on the extended link'); do not run this controller on the rig"
+        )
     print(
         f"servo a = {report.servo.fast_pole_rad_s:.5g}, b = {report.servo.dominant_pole_rad_s:.5g} rad/s; "
         f"outer Kc = {p.outer.Kc:.4g}, lambda = {p.outer.lam:.4g} (criterion {report.outer.criterion_per_s:.3g} 1/s, "

@@ -15,9 +15,13 @@ from pathlib import Path
 
 import numpy as np
 
+from flexlink.control.bandpass import discrete_band
+from flexlink.control.blocks import SecondOrderSection
 from flexlink.control.parameters import ServoParameters
+from flexlink.control.stages import Stage1, Stage2
 from flexlink.design.design import DesignReport
 from flexlink.design.outer import PAPER_OUTER
+from flexlink.design.report_spillover import spillover_lines, verification_lines
 from flexlink.design.sampled import fast_pole_damping
 from flexlink.design.servo import fit_servo_poles
 from flexlink.design.tracking import as_pairs
@@ -54,6 +58,55 @@ def paper_servo_errors(report: DesignReport) -> dict[str, float] | None:
     return {k: getattr(s, k) / v - 1.0 for k, v in PAPER_SERVO_COEFFS.items()}
 
 
+def _discrete_blocks(p) -> dict[str, object]:
+    """The second-order sections the controller runs (``b0, b1, b2, a1, a2``), as in ``controller.toml``."""
+    s1 = Stage1.from_continuous(p.servo, p.outer, p.decoupling_V_per_N_m, p.sample_time_s, p.method)
+    s2 = Stage2.from_continuous(p.piezo, p.sample_time_s, p.method)
+
+    def sos(b: SecondOrderSection) -> dict[str, float]:
+        return {k: getattr(b, k) for k in ("b0", "b1", "b2", "a1", "a2")}
+
+    return {
+        "outer": sos(s1.outer),
+        "c1": sos(s1.c1),
+        "c2": sos(s1.c2),
+        "filters": [sos(f) | {"band": asdict(discrete_band(f, p.sample_time_s))} for f in s2.filters],
+    }
+
+
+def _move(report: DesignReport) -> dict[str, object] | None:
+    """The outer-loop move constraint: this design's and the paper's pair's linear move, and the bounds."""
+    if report.move is None:
+        return None
+    m, c = report.move
+    return {
+        "tip_overshoot_rad": m.tip_overshoot_rad,
+        "peak_V_m": m.peak_V_m,
+        "paper_tip_overshoot_rad": c.paper.tip_overshoot_rad,
+        "paper_peak_V_m": c.paper.peak_V_m,
+        "max_tip_overshoot_rad": c.max_overshoot,
+        "max_peak_V_m": c.max_V_m,
+    }
+
+
+def _identified_model(report: DesignReport) -> dict[str, object]:
+    """The model the design was computed on (eqs. 21, 24, 26)."""
+    ident = report.ident
+    return {
+        "motor_gain": ident.motor_gain,
+        "motor_pole": ident.motor_pole,
+        "modes": [
+            {
+                "coupling_gain": m.coupling_gain,
+                "coupling_den": list(m.coupling_den),
+                "piezo_gain": m.piezo_gain,
+                "piezo_den": list(m.piezo_den),
+            }
+            for m in ident.modes
+        ],
+    }
+
+
 def report_dict(report: DesignReport) -> dict[str, object]:
     """Everything ``design.json`` holds (headline keys first)."""
     p = report.parameters
@@ -68,7 +121,10 @@ def report_dict(report: DesignReport) -> dict[str, object]:
             "filters": [{"num": list(n), "den": list(d)} for n, d in p.piezo.filters],
             "kp": p.piezo.kp,
             "stable_kp_range": list(pz.stable_kp_range),
+            "stable_kp_range_continuous": list(pz.continuous_stable_kp_range),
         },
+        "discrete_blocks": _discrete_blocks(p),
+        "identified_model": _identified_model(report),
         "stage1_closed_loop_poles": as_pairs(report.stage1_poles),
         "stage2_closed_loop_poles": as_pairs(report.stage2_poles),
         "decoupling_V_per_N_m": p.decoupling_V_per_N_m,
@@ -87,6 +143,7 @@ def report_dict(report: DesignReport) -> dict[str, object]:
             "fixed": od.fixed,
             "first_mode_poles": as_pairs(report.first_mode_poles),
             "paper": {"Kc": PAPER_OUTER.Kc, "lambda": PAPER_OUTER.lam, "criterion_per_s": od.paper_criterion_per_s},
+            "move_constraint": _move(report),
         },
         "piezo_design": {
             "objective": pz.kp_objective,
@@ -101,6 +158,16 @@ def report_dict(report: DesignReport) -> dict[str, object]:
             },
         },
         "mode_damping": [asdict(m) for m in report.mode_damping],
+        "verification": (
+            report.verification.as_dict()
+            if report.verification is not None
+            else {"stable": None, "status": report.verification_note}
+        ),
+        "spillover": (
+            {"status": report.spillover_note} | report.spillover.as_dict()
+            if report.spillover is not None
+            else {"status": report.spillover_note}
+        ),
         "margins": {m.name: m.as_dict() for m in report.margins},
         "sampled_loops": {
             loop.name: {"spectral_radius": loop.spectral_radius, "min_damping": loop.min_damping()}
@@ -200,9 +267,11 @@ def markdown(data: dict, figures: list[str]) -> str:
         "| mode | F_i(s) |",
         "|---|---|",
     ]
+    n_modes = len(data["mode_damping"])
     for i, f in enumerate(pz["filters"]):
         n, d = f["num"], f["den"]
-        lines.append(f"| {i + 1} | {n[0]:.5g} s / (s^2 + {d[1]:.5g} s + {d[2]:.6g}) |")
+        label = str(i + 1) if i < n_modes else f"shaping ({math.sqrt(d[2]):.4g} rad/s)"
+        lines.append(f"| {label} | {n[0]:.5g} s / (s^2 + {d[1]:.5g} s + {d[2]:.6g}) |")
     lines += [
         "",
         f"Signs: {pd_['filter_signs_from']}. "
@@ -234,6 +303,8 @@ def markdown(data: dict, figures: list[str]) -> str:
         "",
         "Stage 1's value for mode 1 is the least damped of the four first-mode poles.",
         "",
+        *spillover_lines(data["spillover"]),
+        *verification_lines(data["verification"]),
         "## Margins",
         "",
         "| loop | stable gain multipliers | gain margin [dB] | phase margin [deg] at [rad/s] | min abs(1 + L) |",
