@@ -131,8 +131,10 @@ def test_sigkill_of_flexlink_run_leaves_a_readable_log_and_a_free_rig(emulator, 
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
         line = ""
-        ready, _, _ = select.select([proc.stdout], [], [], 60.0)
-        line = proc.stdout.readline() if ready else ""
+        give_up = time.monotonic() + 60.0
+        while "rig-side loop" not in line and time.monotonic() < give_up:  # notices may come first
+            ready, _, _ = select.select([proc.stdout], [], [], 5.0)
+            line = proc.stdout.readline() if ready else ""
         assert "rig-side loop" in line
         give_up = time.monotonic() + 60.0
         while time.monotonic() < give_up:  # kill it mid-move, once the move shows in the flushed log
@@ -402,8 +404,10 @@ def test_sigkill_of_the_rig_aborts_the_hosts_run(key_file, key, tmp_path):
            "--rig-loop", "python"]  # fmt: skip
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
-        ready, _, _ = select.select([proc.stdout], [], [], 90.0)
-        match = re.search(r"udp://127\.0\.0\.1:(\d+)", proc.stdout.readline() if ready else "")
+        match, give_up = None, time.monotonic() + 90.0
+        while match is None and time.monotonic() < give_up:  # notices may come first
+            ready, _, _ = select.select([proc.stdout], [], [], 5.0)
+            match = re.search(r"udp://127\.0\.0\.1:(\d+)", proc.stdout.readline() if ready else "")
         assert match
         link = UdpSession("127.0.0.1", int(match.group(1)), key)
         result = {}

@@ -24,7 +24,7 @@ def truth_plant(model: str) -> tuple[FlexibleLinkPlant, SensorModel]:
     """Plant and sensor model of the truth rig for ``model`` (see the module docstring)."""
     from flexlink.config.model_file import BUILTIN_MODELS, plant_from_model, resolve_model
     from flexlink.model.sensors import SensorParameters, TruthSensors
-    from flexlink.model.truth import TruthRig, truth_rig
+    from flexlink.model.truth import DEFAULT_MODES, TruthRig, truth_rig
 
     if model == "paper":
         setup = truth_rig()
@@ -37,6 +37,7 @@ def truth_plant(model: str) -> tuple[FlexibleLinkPlant, SensorModel]:
     if extras.rig is not None:  # a physical-parameter file
         from flexlink.model.physical_file import load_physical_parameters
 
-        setup = truth_rig(TruthRig(physical=load_physical_parameters(path)))
+        physical = load_physical_parameters(path)  # beam modes beyond the file's own, as for the paper's link
+        setup = truth_rig(TruthRig(physical=physical), n_modes=max(physical.n_modes, DEFAULT_MODES))
         return setup.plant, setup.sensors
     return plant_from_model(ident, extras), TruthSensors(SensorParameters())
