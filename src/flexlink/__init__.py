@@ -14,6 +14,10 @@ from flexlink.sim.simulator import simulate
 
 def __getattr__(name: str) -> object:
     """The compiled simulator loads numba on first use only."""
+    if name == "identify":  # the callable package flexlink.identify
+        import flexlink.identify
+
+        return flexlink.identify
     if name in ("simulate_batch", "simulate_compiled", "BatchResult"):
         from flexlink.sim import batch
 
@@ -35,6 +39,7 @@ __all__ = [
     "Stage",
     "TwoStageController",
     "calibrate",
+    "identify",
     "paper_controller",
     "paper_controller_parameters",
     "paper_identified_link",

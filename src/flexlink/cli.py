@@ -51,6 +51,18 @@ COMMANDS: dict[str, tuple[str, str, str, str]] = {
         "run the controller in real time against a rig",
     ),
     "export-c": ("flexlink.export.commands", "add_arguments", "run", "export the controller to C"),
+    "experiment": (
+        "flexlink.identify.commands",
+        "add_experiment_arguments",
+        "run_experiment_command",
+        "run an identification experiment (motor or piezo) on a rig and log it",
+    ),
+    "identify": (
+        "flexlink.identify.commands",
+        "add_identify_arguments",
+        "run_identify_command",
+        "identify eqs. (21), (24), (26) from experiment logs and write a model file",
+    ),
 }
 
 
