@@ -7,7 +7,8 @@
 
 ``find_modes`` picks the lightly damped modes as the peaks of ``|H|`` that stand out
 of the response around them: a peak's prominence (``scipy.signal.find_peaks``, in
-decades of ``|H|``) must exceed ``min_prominence_dec``, and its coherence 0.5. That
+decades of ``|H|``) must exceed ``min_prominence_dec``, and the coherence within three
+bins of it 0.5 (at the peak itself a lightly damped mode leaks out of a short segment). That
 prominence is the noise floor's test: noise on an FRF estimate of ``n`` averages
 scatters ``log10 |H|`` by about ``0.43 / sqrt(n)`` decades, far below the default 0.3.
 """
@@ -49,7 +50,8 @@ def empirical_frf(
     nper = int(min(round(segment_s * fs), u.size // 2))
     f, s_uy = csd(u, y, fs=fs, nperseg=nper)
     _, s_uu = welch(u, fs=fs, nperseg=nper)
-    _, coh = coherence(u, y, fs=fs, nperseg=nper)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        _, coh = coherence(u, y, fs=fs, nperseg=nper)
     keep = f > 0
     if band_hz is not None:
         keep &= (f >= band_hz[0]) & (f <= band_hz[1])
@@ -62,7 +64,9 @@ def find_modes(frf: Frf, min_prominence_dec: float = 0.3, min_coherence: float =
     """Frequencies [rad/s] of the FRF's resonance peaks (module docstring), increasing."""
     mag = np.log10(np.abs(frf.response) + 1e-300)
     peaks, _ = find_peaks(mag, prominence=min_prominence_dec)
-    good = frf.coherence[peaks] >= min_coherence
+    coh = np.nan_to_num(frf.coherence)
+    near = np.array([np.max(coh[max(0, k - 3) : k + 4]) for k in peaks]) if peaks.size else np.zeros(0)
+    good = near >= min_coherence
     peaks = peaks[good]
     w = frf.omega_rad_s
     out = []

@@ -214,3 +214,12 @@ def check_log(data: ExperimentData, kind: str) -> ExperimentData:
                 "lower the excitation amplitude",
             )
     return data
+
+
+def write_csv(data: ExperimentData, path: str | Path) -> None:
+    """Write ``data`` in the CSV format of the module docstring (``V_m`` = the decoupled command)."""
+    table = np.column_stack(
+        [data.t, data.V_m, data.V_p, data.brake, data.theta_m, data.gamma_coup, data.v_tip, data.v_tip_valid]
+    )
+    header = ",".join((*CSV_COLUMNS, "v_tip_valid"))
+    np.savetxt(path, table, delimiter=",", header=header, comments="", fmt="%.17g")
