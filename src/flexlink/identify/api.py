@@ -8,8 +8,9 @@ Steps (``docs/identification.md`` explains the choices):
 3. the modes: the peaks of the empirical FRFs ``Gamma_coup / theta_m`` (motor log)
    and ``v_tip / V_p`` (piezo log) above their noise floor (``frf.find_modes``), merged
    when within 3 % (the same physical mode seen by both paths);
-4. eq. (24) on the motor log (``theta_m -> Gamma_coup``, with a strain offset and the
-   residual of the modes above the band) and eq. (26) on the piezo log
+4. eq. (24) on the motor log (``theta_m -> Gamma_coup``, with a strain offset, the
+   residual of the modes above the band and each mode's free response from an unknown
+   initial state, so that a log need not start at rest) and eq. (26) on the piezo log
    (``V_p -> v_tip``), each by ``modal_fit.fit_modes`` from those start values;
 5. a mode is *resolved* on a path when its gain is at least 5 standard deviations from
    0 (and positive on eq. 24: ``k_i = w_i^2 gamma_i^2``), its damping ratio below 0.1
@@ -20,7 +21,9 @@ Steps (``docs/identification.md`` explains the choices):
    bias its neighbours); ``n_modes`` keeps the ``n_modes`` lowest in the model, or fails
    if fewer are resolved;
 6. the first 80 % of each log is fitted, the last 20 % is held out for the figures of
-   merit.
+   merit;
+7. standard deviations: the fits' own (``uncertainty.sandwich_covariance``) plus, in
+   quadrature, a model-structure term (``_structural``).
 """
 
 from __future__ import annotations
@@ -108,32 +111,67 @@ class _Paths:
         corner = 2 * np.pi * min(3.0 * band_hz[1], 0.45 / ts)
         self.corner = corner
         self.delay = delay
-        self.c_extras = {
+
+    def c_extras(self, corner: float) -> dict[str, np.ndarray]:
+        return {
             "strain_offset_N_m": np.ones_like(self.theta),
-            "coupling_residual": discrete.band_limited_derivative(2, corner, ts, self.theta),
+            "coupling_residual": discrete.band_limited_derivative(2, corner, self.ts, self.theta),
         }
 
-    def p_extras(self, delay: int) -> dict[str, np.ndarray]:
+    def p_extras(self, delay: int, corner: float) -> dict[str, np.ndarray]:
         v = discrete.delayed(self.vp, delay)
         return {
             "vibrometer_offset_m_s": np.ones_like(v),
-            "piezo_residual": discrete.band_limited_derivative(1, self.corner, self.ts, v),
+            "piezo_residual": discrete.band_limited_derivative(1, corner, self.ts, v),
         }
 
-    def coupling(self, omega, res, zeta0=0.005, fixed=False) -> ModalFit:
+    def coupling(self, omega, res, zeta0=0.005, fixed=False, corner_factor: float = 1.0) -> ModalFit:
         ts, th = self.ts, self.theta
+
+        def term(w: float, z: float) -> np.ndarray:
+            return np.vstack((discrete.coupling_term(w, z, ts, th), discrete.free_response(w, z, ts, th.size)))
+
         return fit_modes(
-            lambda w, z: discrete.coupling_term(w, z, ts, th),
-            self.gamma, omega, res, self.c_extras, self.mask_m, zeta0, fixed,
+            term,
+            self.gamma, omega, res, self.c_extras(self.corner * corner_factor), self.mask_m, zeta0, fixed,
         )  # fmt: skip
 
-    def piezo(self, omega, res, zeta0=0.005, fixed=False, delay: int | None = None) -> ModalFit:
+    def piezo(
+        self, omega, res, zeta0=0.005, fixed=False, delay: int | None = None, corner_factor: float = 1.0
+    ) -> ModalFit:
         ts = self.ts
-        v = discrete.delayed(self.vp, self.delay if delay is None else delay)
+        d = self.delay if delay is None else delay
+        v = discrete.delayed(self.vp, d)
+
+        def term(w: float, z: float) -> np.ndarray:
+            return np.vstack((discrete.piezo_term(w, z, ts, v), discrete.free_response(w, z, ts, v.size)))
+
         return fit_modes(
-            lambda w, z: discrete.piezo_term(w, z, ts, v),
-            self.vt, omega, res, self.p_extras(self.delay if delay is None else delay), self.mask_p, zeta0, fixed,
+            term,
+            self.vt, omega, res, self.p_extras(d, self.corner * corner_factor), self.mask_p, zeta0, fixed,
         )  # fmt: skip
+
+
+def _structural(paths: _Paths, cf: ModalFit, pf: ModalFit, res: float) -> dict[str, np.ndarray]:
+    """Model-structure standard deviations (added in quadrature to the fits' own).
+
+    Gains: the largest change when the corner of the residual term for the modes
+    above the band is halved or doubled (those modes are the main unmodelled
+    dynamics). Frequency and damping: both paths see the same physical mode, so their
+    disagreement beyond noise is model error; the spread of the two values,
+    ``|a - b| / sqrt(2)``, is added to both.
+    """
+    dk = np.zeros(cf.gain.size)
+    dn = np.zeros(pf.gain.size)
+    for factor in (0.5, 2.0):
+        dk = np.maximum(dk, np.abs(paths.coupling(cf.omega_rad_s, res, cf.zeta, True, factor).gain - cf.gain))
+        dn = np.maximum(dn, np.abs(paths.piezo(pf.omega_rad_s, res, pf.zeta, True, None, factor).gain - pf.gain))
+    return {
+        "k": dk,
+        "n": dn,
+        "omega": np.abs(cf.omega_rad_s - pf.omega_rad_s) / np.sqrt(2.0),
+        "zeta": np.abs(cf.zeta - pf.zeta) / np.sqrt(2.0),
+    }
 
 
 def _fit_rows(n: int) -> np.ndarray:
@@ -232,14 +270,19 @@ def identify_details(
         for i in order
     )
     sc, sp = cf.std(), pf.std()
+    st = _structural(paths, cf, pf, res)
+
+    def q(a: float, b: float) -> float:
+        return float(np.hypot(a, b))
+
     mode_unc = tuple(
         ModeUncertainty(
-            coupling_gain=float(sc[2 * n + i]),
-            coupling_omega_rad_s=float(sc[i] if not c_from_p[i] else sp[i]),
-            coupling_zeta=float(sc[n + i] if not c_from_p[i] else sp[n + i]),
-            piezo_gain=float(sp[2 * n + i]),
-            piezo_omega_rad_s=float(sp[i] if not p_from_c[i] else sc[i]),
-            piezo_zeta=float(sp[n + i] if not p_from_c[i] else sc[n + i]),
+            coupling_gain=q(sc[2 * n + i], st["k"][i]),
+            coupling_omega_rad_s=q(sc[i] if not c_from_p[i] else sp[i], st["omega"][i]),
+            coupling_zeta=q(sc[n + i] if not c_from_p[i] else sp[n + i], st["zeta"][i]),
+            piezo_gain=q(sp[2 * n + i], st["n"][i]),
+            piezo_omega_rad_s=q(sp[i] if not p_from_c[i] else sc[i], st["omega"][i]),
+            piezo_zeta=q(sp[n + i] if not p_from_c[i] else sc[n + i], st["zeta"][i]),
             coupling_from_piezo=bool(c_from_p[i]),
             piezo_from_coupling=bool(p_from_c[i]),
         )

@@ -103,3 +103,15 @@ def motor_increment(pole: float, sample_time_s: float, u: np.ndarray) -> np.ndar
     # (1 - z^-1) cancels the pole at z = 1: divide it out of the denominator
     a_red = np.polydiv(a, [1.0, -1.0])[0]
     return lfilter(b, a_red, u)
+
+
+def free_response(omega: float, zeta: float, sample_time_s: float, n: int) -> np.ndarray:
+    """The two shapes ``e^{-z w t} (cos, sin)(w_d t)`` of a mode's response to an initial state (2 x n).
+
+    A log that does not start at rest (the link still rings from a previous
+    experiment) is fitted with these as nuisance regressors per mode.
+    """
+    t = np.arange(n) * sample_time_s
+    wd = omega * np.sqrt(max(1.0 - zeta * zeta, 1e-12))
+    decay = np.exp(-zeta * omega * t)
+    return np.vstack((decay * np.cos(wd * t), decay * np.sin(wd * t)))

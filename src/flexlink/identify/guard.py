@@ -2,7 +2,7 @@
 
 The excitation runs under the same checks as a controlled move
 (``flexlink.control.safety``): sensor validity, range and age (``sensor_code``),
-e-stop and drive trip, lost packets and overruns, an angle envelope around the
+e-stop and drive trip, lost packets in a row, overruns within a window, an angle envelope around the
 starting angle, and ``limit_command`` as the last step before the actuators. Any
 violation latches a fault: motor off, brake on, PEA off until the end of the run. The
 vibrometer is only checked in the piezo experiment (it is not used with the motor
@@ -12,6 +12,7 @@ laser's window means the amplitude is too large, which ``flexlink identify`` rep
 
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import dataclass, field
 
 from flexlink.control.controller import Command
@@ -39,7 +40,7 @@ class ExperimentGuard:
         self.latched = FaultCode.NONE
         self.theta_start: float | None = None
         self.lost_in_a_row = 0
-        self.overruns = 0
+        self.overrun_times: deque[float] = deque()
         self.vibrometer_lost = 0
 
     def check(self, sample: RigSample, now_s: float, overrun: bool) -> FaultCode:
@@ -56,14 +57,17 @@ class ExperimentGuard:
             ga.value, ga.time_s, ga.valid, now_s, c.gamma_coup_range_N_m, c.gamma_coup_max_age_s, c.clock_tolerance_s
         )
         self.lost_in_a_row = 0 if sample.fresh else self.lost_in_a_row + 1
-        self.overruns += bool(overrun)
+        if overrun:
+            self.overrun_times.append(now_s)
+        while self.overrun_times and self.overrun_times[0] < now_s - c.overrun_window_s:
+            self.overrun_times.popleft()
         if sample.estop:
             code = FaultCode.ESTOP
         elif sample.drive_tripped:
             code = FaultCode.DRIVE_TRIPPED
         elif self.lost_in_a_row > c.max_lost:
             code = FaultCode.PACKETS_LOST
-        elif self.overruns > c.max_overruns:
+        elif len(self.overrun_times) > c.max_overruns:
             code = FaultCode.OVERRUNS
         elif th_code and sample.fresh:
             code = FaultCode.THETA_M_INVALID if th_code == 1 else FaultCode.THETA_M_STALE

@@ -61,29 +61,38 @@ class ModalFit:
 
 
 class _Problem:
-    """Regressors of the current modes with their Gram matrix, updated one mode at a time."""
+    """Regressors of the current modes with their Gram matrix, updated one mode at a time.
+
+    ``term(w, z)`` returns a block of rows per mode: row 0 is the forced response (its
+    coefficient is the mode's gain), further rows are nuisance shapes (the free
+    response from an unknown initial state).
+    """
 
     def __init__(self, term: Term, y: np.ndarray, extras: np.ndarray, mask: np.ndarray) -> None:
         self.term, self.mask = term, mask
         self.y = y[mask]
         self.extras = extras[:, mask]
         self.yy = float(self.y @ self.y)
+        self.m = 1
 
-    def term_at(self, w: float, z: float) -> np.ndarray:
-        return self.term(w, z)[self.mask]
+    def block(self, w: float, z: float) -> np.ndarray:
+        return np.atleast_2d(self.term(w, z))[:, self.mask]
 
     def set_columns(self, omega: np.ndarray, zeta: np.ndarray) -> None:
-        modes = np.array([self.term_at(w, z) for w, z in zip(omega, zeta, strict=True)]).reshape(-1, self.y.size)
-        self.cols = np.vstack((modes, self.extras))
+        blocks = [self.block(w, z) for w, z in zip(omega, zeta, strict=True)]
+        self.m = blocks[0].shape[0]
+        self.cols = np.vstack([*blocks, self.extras])
         self.gram = self.cols @ self.cols.T
         self.cy = self.cols @ self.y
 
-    def replace(self, i: int, column: np.ndarray) -> None:
-        self.cols[i] = column
-        row = self.cols @ column
-        self.gram[i, :] = row
-        self.gram[:, i] = row
-        self.cy[i] = column @ self.y
+    def replace(self, i: int, block: np.ndarray) -> None:
+        for r in range(self.m):
+            j = i * self.m + r
+            self.cols[j] = block[r]
+            row = self.cols @ block[r]
+            self.gram[j, :] = row
+            self.gram[:, j] = row
+            self.cy[j] = block[r] @ self.y
 
     def coefficients(self) -> np.ndarray:
         d = np.sqrt(np.maximum(np.diag(self.gram), 1e-300))
@@ -104,18 +113,18 @@ def _grid_search(p: _Problem, omega: np.ndarray, zeta: np.ndarray, resolution: n
             for w in omega[i] + resolution[i] * np.linspace(-span, span, 25):
                 if w <= 0:
                     continue
-                p.replace(i, p.term_at(w, zeta[i]))
+                p.replace(i, p.block(w, zeta[i]))
                 c = p.cost()
                 if c < best[0]:
                     best = (c, w, zeta[i])
             omega[i] = best[1]
             for z in np.geomspace(2e-4, 0.1, 19):
-                p.replace(i, p.term_at(omega[i], z))
+                p.replace(i, p.block(omega[i], z))
                 c = p.cost()
                 if c < best[0]:
                     best = (c, omega[i], z)
             zeta[i] = best[2]
-            p.replace(i, p.term_at(omega[i], zeta[i]))
+            p.replace(i, p.block(omega[i], zeta[i]))
 
 
 def fit_modes(
@@ -130,8 +139,9 @@ def fit_modes(
 ) -> ModalFit:
     """Fit the modes starting near ``omega0`` to ``y`` (module docstring); ``mask`` selects the fitted samples.
 
-    ``fixed``: keep ``omega0`` and ``zeta0`` (the modes found on the other path) and fit
-    the gains only.
+    ``term(w, z)``: the mode's unit-gain response, or a block whose first row is that
+    and whose other rows are nuisance shapes (``_Problem``). ``fixed``: keep ``omega0``
+    and ``zeta0`` (the modes found on the other path) and fit the gains only.
     """
     y = np.asarray(y, dtype=float)
     mask = np.ones(y.size, bool) if mask is None else np.asarray(mask, bool)
@@ -145,23 +155,26 @@ def fit_modes(
         p.set_columns(omega, zeta)
     else:
         _grid_search(p, omega, zeta, np.broadcast_to(resolution_rad_s, omega.shape).astype(float))
+    m = p.m
     coef = p.coefficients()
 
     def unpack(x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         return x[:n], np.exp(x[n : 2 * n]), x[2 * n :]
 
+    def columns(w: np.ndarray, z: np.ndarray) -> np.ndarray:
+        return np.vstack([p.block(w[i], z[i]) for i in range(n)] + [p.extras])
+
     def residual(x: np.ndarray) -> np.ndarray:
         w, z, c = unpack(x)
-        cols = np.vstack([p.term_at(w[i], z[i]) for i in range(n)] + [p.extras])
-        return c @ cols - p.y
+        return c @ columns(w, z) - p.y
 
     def jacobian(x: np.ndarray) -> np.ndarray:
         w, z, c = unpack(x)
-        dw = [c[i] * _central(lambda v, i=i: p.term_at(v, z[i]), w[i], 1e-6 * w[i]) for i in range(n)]
+        cb = [c[i * m : (i + 1) * m] for i in range(n)]
+        dw = [cb[i] @ _central(lambda v, i=i: p.block(v, z[i]), w[i], 1e-6 * w[i]) for i in range(n)]
         # d/d(log z) = z d/dz
-        dz = [c[i] * z[i] * _central(lambda v, i=i: p.term_at(w[i], v), z[i], 1e-3 * z[i]) for i in range(n)]
-        cols = [p.term_at(w[i], z[i]) for i in range(n)]
-        return np.vstack(dw + dz + cols + [p.extras]).T
+        dz = [z[i] * (cb[i] @ _central(lambda v, i=i: p.block(w[i], v), z[i], 1e-3 * z[i])) for i in range(n)]
+        return np.vstack([*dw, *dz, columns(w, z)]).T
 
     x = np.concatenate((omega, np.log(zeta), coef))
     if not fixed:
@@ -171,22 +184,18 @@ def fit_modes(
     r = residual(x)
     if fixed:  # frequencies and damping are not estimated here: no variance from this path
         J[:, : 2 * n] = 0.0
-    dof = max(1, r.size - (3 * n + n_ext))
-    s2 = float(r @ r) / dof
-    # covariance of (w, z, gains, extras): the zeta columns are d/d(log z), rescale by z
-    scale_back = np.concatenate((np.ones(n), zeta, np.ones(n + n_ext)))
-    cov = sandwich_covariance(J, r)
-    cov_white = textbook_covariance(J, r)
-    cov = cov * np.outer(scale_back, scale_back)
-    cov_white = cov_white * np.outer(scale_back, scale_back)
-    order = np.arange(n)  # modes stay in the slots they started in: the caller pairs them across paths
-    perm = np.concatenate((order, n + order, 2 * n + order, 3 * n + np.arange(n_ext)))
-    cov = cov[np.ix_(perm, perm)]
-    cov_white = cov_white[np.ix_(perm, perm)]
-    omega, zeta, gains, extra = omega[order], zeta[order], coef[:n][order], coef[n:]
-    full_modes = np.array([term(w, z) for w, z in zip(omega, zeta, strict=True)]).reshape(-1, y.size)
-    modes_response = gains[:, None] * full_modes
-    prediction = modes_response.sum(axis=0) + (extra @ ext if n_ext else 0.0)
+    s2 = float(r @ r) / max(1, r.size - J.shape[1])
+    scale_back = np.concatenate((np.ones(n), zeta, np.ones(coef.size)))  # zeta columns were d/d(log z)
+    cov = sandwich_covariance(J, r) * np.outer(scale_back, scale_back)
+    cov_white = textbook_covariance(J, r) * np.outer(scale_back, scale_back)
+    gain_index = 2 * n + m * np.arange(n)
+    keep = np.concatenate((np.arange(2 * n), gain_index, 2 * n + n * m + np.arange(n_ext)))
+    cov, cov_white = cov[np.ix_(keep, keep)], cov_white[np.ix_(keep, keep)]
+    gains, extra = coef[m * np.arange(n)], coef[n * m :]
+    blocks = [np.atleast_2d(term(w, z)) for w, z in zip(omega, zeta, strict=True)]
+    modes_response = np.array([g * b[0] for g, b in zip(gains, blocks, strict=True)]).reshape(-1, y.size)
+    full = np.vstack([*blocks, ext]) if n_ext else np.vstack(blocks)
+    prediction = coef @ full
     names = (
         tuple(f"omega[{i}]" for i in range(n))
         + tuple(f"zeta[{i}]" for i in range(n))
