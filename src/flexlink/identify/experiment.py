@@ -102,8 +102,11 @@ class ExcitationController:
         self.sample_time_s = float(sample_time_s)
         self.signal: Multisine = multisine(sample_time_s, spec.period_s, spec.band_hz, spec.amplitude_V, spec.seed)
         self.guard = ExperimentGuard(
-            GuardLimits(spec.V_m_max, spec.V_p_max, spec.angle_range_rad), check_vibrometer=spec.kind == "piezo"
+            GuardLimits(spec.V_m_max, spec.V_p_max, spec.angle_range_rad),
+            check_vibrometer=spec.kind == "piezo",
+            sample_time_s=sample_time_s,
         )
+        self.last = CycleOutput(0.0, 0.0, True, int(Stage.IDLE), 0, 0)
         self.k = 0
         self.n_total = round(spec.duration_s / sample_time_s)
 
@@ -137,6 +140,8 @@ class ExcitationController:
         u = self.excitation(self.k)
         self.k += 1
         spec = self.spec
+        if self.guard.holding:
+            return self.last
         if spec.kind == "motor":
             theta_0 = self.guard.theta_start if self.guard.theta_start is not None else sample.theta_m.value
             V_c = spec.kp_V_per_rad * (theta_0 - sample.theta_m.value) + u
@@ -144,7 +149,8 @@ class ExcitationController:
         else:
             cmd = self.guard.limit(0.0, u, True, Stage.STAGE2)
         reaction = 3 if self.guard.latched else 0
-        return CycleOutput(cmd.V_m, cmd.V_p, cmd.brake, int(cmd.stage), int(fault), reaction)
+        self.last = CycleOutput(cmd.V_m, cmd.V_p, cmd.brake, int(cmd.stage), int(fault), reaction)
+        return self.last
 
 
 class DelayedRig:

@@ -34,14 +34,18 @@ class GuardLimits:
 class ExperimentGuard:
     """Checks one sample and limits one command (module docstring)."""
 
-    def __init__(self, limits: GuardLimits, check_vibrometer: bool) -> None:
+    def __init__(self, limits: GuardLimits, check_vibrometer: bool, sample_time_s: float = 1e-3) -> None:
         self.limits = limits
+        self.sample_time_s = float(sample_time_s)
         self.check_vibrometer = check_vibrometer
         self.latched = FaultCode.NONE
         self.theta_start: float | None = None
         self.lost_in_a_row = 0
         self.overrun_times: deque[float] = deque()
         self.vibrometer_lost = 0
+        self.hold_count = 0
+        self.holding = False
+        """The last sample's readings were unusable: the command is repeated (``hold_max_s`` at most)."""
 
     def check(self, sample: RigSample, now_s: float, overrun: bool) -> FaultCode:
         """The fault this sample raises (``NONE`` if none); a fault latches."""
@@ -69,17 +73,22 @@ class ExperimentGuard:
             code = FaultCode.PACKETS_LOST
         elif len(self.overrun_times) > c.max_overruns:
             code = FaultCode.OVERRUNS
-        elif th_code and sample.fresh:
-            code = FaultCode.THETA_M_INVALID if th_code == 1 else FaultCode.THETA_M_STALE
-        elif ga_code and sample.fresh:
-            code = FaultCode.GAMMA_COUP_INVALID if ga_code == 1 else FaultCode.GAMMA_COUP_STALE
+        elif th_code or ga_code:
+            self.hold_count += 1
+            if self.hold_count * self.sample_time_s > c.hold_max_s + 1e-12:
+                if th_code:
+                    code = FaultCode.THETA_M_INVALID if th_code == 1 else FaultCode.THETA_M_STALE
+                else:
+                    code = FaultCode.GAMMA_COUP_INVALID if ga_code == 1 else FaultCode.GAMMA_COUP_STALE
         else:
+            self.hold_count = 0
             if self.theta_start is None:
                 self.theta_start = th.value
             if abs(th.value - self.theta_start) > self.limits.angle_range_rad:
                 code = FaultCode.OUT_OF_ENVELOPE
         if self.check_vibrometer and not sample.v_tip.valid:
             self.vibrometer_lost += 1
+        self.holding = self.hold_count > 0 and not code
         if code:
             self.latched = code
         return code
