@@ -112,3 +112,18 @@ def test_motor_fit_recovers_gain_pole_and_delay_of_a_constructed_closed_loop():
     assert fit.delay_samples == delay
     assert abs(fit.gain / gain - 1) < 2e-3
     assert abs(fit.pole / pole - 1) < 5e-3
+
+
+def test_interpolation_compensation_makes_the_first_order_hold_match_the_smooth_input():
+    w, wn, z = 378.0, 380.0, 0.02  # near resonance, where a mode's gain is decided
+    t = np.arange(6000) * TS
+    x = np.sin(w * t)
+    g = complex(ct.tf([1.0, 0.0, 0.0], [1.0, 2 * z * wn, wn * wn])(1j * w))
+    exact = np.abs(g) * np.sin(w * t + np.angle(g))  # steady state of the continuous system
+    tail = slice(3000, -2)
+    raw = discrete.coupling_term(wn, z, TS, x)
+    comp = discrete.coupling_term(wn, z, TS, x, discrete.interpolation_compensated(x))
+    raw_err = np.max(np.abs(raw - exact)[tail]) / np.abs(g)
+    comp_err = np.max(np.abs(comp - exact)[tail]) / np.abs(g)
+    assert raw_err > 5e-3  # linear interpolation: (w Ts)^2 / 12 = 1.2 %
+    assert comp_err < 0.1 * raw_err

@@ -103,6 +103,7 @@ class _Paths:
     def __init__(self, motor: ExperimentData, piezo: ExperimentData, ts: float, band_hz, fit_m, fit_p, delay: int):
         self.ts = ts
         self.theta = motor.theta_m - motor.theta_m[0]
+        self.theta_smooth = discrete.interpolation_compensated(self.theta)
         self.gamma = motor.gamma_coup
         self.vp = piezo.V_p
         self.vt = piezo.v_tip
@@ -126,10 +127,10 @@ class _Paths:
         }
 
     def coupling(self, omega, res, zeta0=0.005, fixed=False, corner_factor: float = 1.0) -> ModalFit:
-        ts, th = self.ts, self.theta
+        ts, th, sm = self.ts, self.theta, self.theta_smooth
 
         def term(w: float, z: float) -> np.ndarray:
-            return np.vstack((discrete.coupling_term(w, z, ts, th), discrete.free_response(w, z, ts, th.size)))
+            return np.vstack((discrete.coupling_term(w, z, ts, th, sm), discrete.free_response(w, z, ts, th.size)))
 
         return fit_modes(
             term,

@@ -74,13 +74,17 @@ def _mode_filter(omega: float, zeta: float, ts: float, c: tuple[float, float], d
     return num, den
 
 
-def coupling_term(omega: float, zeta: float, sample_time_s: float, theta_m: np.ndarray) -> np.ndarray:
+def coupling_term(
+    omega: float, zeta: float, sample_time_s: float, theta_m: np.ndarray, smooth: np.ndarray | None = None
+) -> np.ndarray:
     """Eq. (24) term with unit gain, ``s^2 / den``, driven by the measured ``theta_m`` (relative to its start).
 
-    ``s^2 / den = 1 - (2 z w s + w^2) / den``: ``C = [-w^2, -2 z w]``, ``D = 1``, first-order hold.
+    ``s^2 / den = 1 - (2 z w s + w^2) / den``: the feedthrough acts on the samples
+    themselves, the strictly proper part on ``smooth`` (default ``theta_m``; pass
+    ``interpolation_compensated(theta_m)``) with a first-order hold.
     """
-    b, a = _mode_filter(omega, zeta, sample_time_s, (-omega * omega, -2.0 * zeta * omega), 1.0, foh=True)
-    return lfilter(b, a, theta_m)
+    b, a = _mode_filter(omega, zeta, sample_time_s, (omega * omega, 2.0 * zeta * omega), 0.0, foh=True)
+    return theta_m - lfilter(b, a, theta_m if smooth is None else smooth)
 
 
 def piezo_term(omega: float, zeta: float, sample_time_s: float, V_p: np.ndarray) -> np.ndarray:
@@ -115,3 +119,16 @@ def free_response(omega: float, zeta: float, sample_time_s: float, n: int) -> np
     wd = omega * np.sqrt(max(1.0 - zeta * zeta, 1e-12))
     decay = np.exp(-zeta * omega * t)
     return np.vstack((decay * np.cos(wd * t), decay * np.sin(wd * t)))
+
+
+def interpolation_compensated(x: np.ndarray) -> np.ndarray:
+    """``x - (x_k+1 - 2 x_k + x_k-1) / 12``: samples whose first-order hold matches the smooth signal.
+
+    Linear interpolation between samples attenuates a component at ``w`` by
+    ``sinc^2(w Ts / 2) ~ 1 - (w Ts)^2 / 12`` (1.2 % at 378 rad/s and 1 ms), which would
+    inflate the fitted eq. (24) gains of the upper modes by as much. The second
+    difference undoes it to ``O((w Ts)^4)``. The ends are left as they are.
+    """
+    out = np.array(x, dtype=float)
+    out[1:-1] -= (x[2:] - 2.0 * x[1:-1] + x[:-2]) / 12.0
+    return out
