@@ -127,3 +127,20 @@ def test_interpolation_compensation_makes_the_first_order_hold_match_the_smooth_
     comp_err = np.max(np.abs(comp - exact)[tail]) / np.abs(g)
     assert raw_err > 5e-3  # linear interpolation: (w Ts)^2 / 12 = 1.2 %
     assert comp_err < 0.1 * raw_err
+
+
+def test_the_estimate_is_an_identified_link_and_flexlink_identify_is_callable():
+    import flexlink
+    from flexlink.identify import api
+    from flexlink.identify.result import IdentifiedLinkEstimate, Uncertainty
+    from flexlink.model.identified import paper_identified_link
+    from flexlink.model.platform import plant_from_identified
+
+    paper = paper_identified_link()
+    unc = Uncertainty(0.1, 0.01, (), 1, 0.02, 0.0)
+    est = IdentifiedLinkEstimate(paper.motor_gain, paper.motor_pole, paper.modes, uncertainty=unc)
+    assert est.plain() == paper and est.uncertainty is unc
+    a = plant_from_identified(est).linear_ss()
+    b = plant_from_identified(paper).linear_ss()
+    assert np.allclose(a.A, b.A) and np.allclose(a.C, b.C)
+    assert callable(flexlink.identify) and flexlink.identify.identify is api.identify

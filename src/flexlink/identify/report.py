@@ -48,6 +48,9 @@ def report_dict(est: IdentifiedLinkEstimate, details: IdentificationDetails) -> 
         "held_out_fraction": u.held_out_fraction,
         "command_delay_samples": {"motor": u.delay_samples, "piezo": details.piezo_delay_samples},
         "friction_N_m": u.friction_N_m,
+        "motor_fit_terms": {
+            k: {"value": v, "std": details.motor_fit.std(k)} for k, v in details.motor_fit.coefficients.items()
+        },
         "strain_offset_N_m": u.strain_offset_N_m,
         "band_hz": list(details.band_hz),
         "logs": {"motor": details.motor.path, "piezo": details.piezo.path},
@@ -68,6 +71,10 @@ def markdown(data: dict, figures: list[str]) -> str:
         f"Fit on held-out data (last {100 * data['held_out_fraction']:.0f} % of each log, "
         "`100 (1 - |y - y_hat| / |y - mean y|)`): "
         + ", ".join(f"{k} {v:.2f} %" for k, v in data["fit_percent_held_out"].items()),
+        "",
+        "Motor fit terms (eq. 21 plus friction, bias and the coupling torque the decoupling leaves; "
+        "the two coupling terms are near zero when `n K_m` is right and the rig has no delay): "
+        + ", ".join(f"{k} {v['value']:.4g} +/- {v['std']:.2g}" for k, v in data["motor_fit_terms"].items()),
         "",
         "| parameter | value | std | 95 % interval |",
         "|---|---|---|---|",
@@ -142,7 +149,9 @@ def write_report(est: IdentifiedLinkEstimate, details: IdentificationDetails, ou
     figures: list[str] = []
     if plt is not None:
         ts = details.motor.sample_time_s
-        delay_m, delay_p = est.uncertainty.delay_samples * ts, details.piezo_delay_samples * ts
+        # the drives hold each command over a sample: half a sample of delay besides the rig's
+        delay_m = (est.uncertainty.delay_samples + 0.5) * ts
+        delay_p = (details.piezo_delay_samples + 0.5) * ts
         plots = [
             (details.motor_frf, est.motor_tf(), "motor, eq. (21): theta_m / V_m^c", "theta_m/V_m^c [rad/V]",
              "bode_motor.png", delay_m),
@@ -153,7 +162,7 @@ def write_report(est: IdentifiedLinkEstimate, details: IdentificationDetails, ou
         ]  # fmt: skip
         for frf, model, title, label, name, delay in plots:
             if delay:
-                title += f" (model with the rig's {delay * 1e3:g} ms delay)"
+                title += f"\n(model with the rig's delay and the drive's hold: {delay * 1e3:g} ms)"
             _bode(plt, frf, model, title, label, out / name, delay)
         _prediction(plt, est, details, out / "prediction.png")
         figures = ["bode_motor.png", "bode_coupling.png", "bode_piezo.png", "prediction.png"]
