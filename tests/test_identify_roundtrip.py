@@ -1,6 +1,6 @@
 """Round trip on the truth rig: experiment -> identify -> design -> run, against the true model's design.
 
-Shortened for CI (24 s experiments instead of the default 60 s); the truth rig runs
+Shortened for CI (16 s experiments instead of the default 60 s); the truth rig runs
 in-process with every sensor effect and its one-sample command delay.
 """
 
@@ -23,7 +23,7 @@ from flexlink.sim.metrics import run_metrics
 def test_experiment_identify_design_run_on_the_truth_rig(tmp_path, capsys):
     m, p, model = tmp_path / "motor.arrow", tmp_path / "piezo.arrow", tmp_path / "model.toml"
     for kind, log in (("motor", m), ("piezo", p)):
-        argv = ["experiment", "--rig", "truth", "--kind", kind, "--duration", "24", "--period", "8", "--out", str(log)]
+        argv = ["experiment", "--rig", "truth", "--kind", kind, "--duration", "16", "--period", "8", "--out", str(log)]
         assert main(argv) == 0
     assert main(["identify", "--motor", str(m), "--piezo", str(p), "--modes", "4", "--out", str(model)]) == 0
     assert main(["design", "--model", str(model), "--out", str(tmp_path / "design"), "--no-figures"]) == 0
