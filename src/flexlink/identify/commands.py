@@ -71,6 +71,11 @@ def run_experiment_command(args: argparse.Namespace) -> int:
     from flexlink.identify.rigs import open_rig
     from flexlink.runtime.timing import RealTimeClock, VirtualClock
 
+    try:
+        import pyarrow  # noqa: F401  (the run log is an Arrow stream)
+    except ImportError:
+        raise ValueError("flexlink experiment writes an Arrow log: pip install pyarrow") from None
+
     spec = experiment_spec(args)
     if not (math.isfinite(args.sample_time_s) and args.sample_time_s > 0):
         raise ValueError(f"--sample-time must be a positive number of seconds, got {args.sample_time_s}")

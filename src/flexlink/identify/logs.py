@@ -99,7 +99,10 @@ def _read_csv(path: str) -> ExperimentData:
 
 
 def _read_arrow(path: str) -> ExperimentData:
-    from flexlink.runtime.log import read_log_table
+    try:
+        from flexlink.runtime.log import read_log_table
+    except ImportError:
+        raise _fail(path, "reading an Arrow run log needs pyarrow: pip install pyarrow (or give a CSV log)") from None
 
     try:
         table = read_log_table(path)
