@@ -187,7 +187,21 @@ def identify_details(
     n_modes: int | None = None,
     J0_kg_m2: float = 0.1,
 ) -> tuple[IdentifiedLinkEstimate, IdentificationDetails]:
-    """``identify`` with the fits and FRFs behind it (for the report)."""
+    """``identify`` with the fits and FRFs behind it (for the report); ``J0_kg_m2`` scales the friction."""
+    try:
+        return _identify_details(motor_log, piezo_log, n_modes, J0_kg_m2)
+    except np.linalg.LinAlgError as exc:
+        raise ValueError(
+            f"the fit did not converge ({exc}): too little data or excitation; lengthen the experiments"
+        ) from None
+
+
+def _identify_details(
+    motor_log: str | Path | ExperimentData,
+    piezo_log: str | Path | ExperimentData,
+    n_modes: int | None,
+    J0_kg_m2: float,
+) -> tuple[IdentifiedLinkEstimate, IdentificationDetails]:
     if n_modes is not None and (isinstance(n_modes, bool) or not isinstance(n_modes, int) or n_modes < 1):
         raise ValueError(f"n_modes must be a positive integer or None, got {n_modes!r}")
     motor = _load(motor_log, "motor")
@@ -222,6 +236,12 @@ def identify_details(
         candidates = candidates[keep]
         if candidates.size == 0:
             raise ValueError(f"{motor.path}, {piezo.path}: no mode could be resolved; raise the excitation")
+    n_found = cf.omega_rad_s.size
+    if n_modes is not None and n_found < n_modes:
+        raise ValueError(
+            f"{motor.path}, {piezo.path}: only {n_found} mode(s) resolved in the excited band "
+            f"{band[0]:g}-{band[1]:g} Hz, {n_modes} asked: a mode outside the band, or too little excitation"
+        )
     # the piezo path's delay: the motor's, unless another one fits better with these modes
     best_delay, best_cost = paths.delay, np.inf
     for d in range(4):
@@ -233,12 +253,6 @@ def identify_details(
         paths.delay = best_delay
         pf = paths.piezo(pf.omega_rad_s, res, pf.zeta)
 
-    n_found = cf.omega_rad_s.size
-    if n_modes is not None and n_found < n_modes:
-        raise ValueError(
-            f"{motor.path}, {piezo.path}: only {n_found} mode(s) resolved in the excited band "
-            f"{band[0]:g}-{band[1]:g} Hz, {n_modes} asked: a mode outside the band, or too little excitation"
-        )
     n = cf.omega_rad_s.size
     rc, rp = _resolved(cf, top, True), _resolved(pf, top)
     c_from_p = ~rc & rp

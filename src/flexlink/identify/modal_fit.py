@@ -11,8 +11,9 @@ the whole record, simulated from rest:
    ``2 pi / T`` (the cost of a mode with damping ``z`` has lobes ``2 pi / T`` wide,
    so a gradient method alone would stop in a side lobe), then its damping on a
    logarithmic grid; two sweeps over the modes;
-2. **refinement**: ``scipy.optimize.least_squares`` on ``(w_i, log z_i)`` with the gains
-   eliminated by linear least squares at every step (variable projection);
+2. **refinement**: ``scipy.optimize.least_squares`` (trust-region reflective, each
+   frequency kept within 20 % of its start, damping in 1e-5..0.5) on all parameters,
+   the gains' Jacobian columns being the regressors themselves;
 3. **uncertainty**: the covariance of all parameters (frequencies, damping ratios,
    gains, extras) from the Jacobian of the output error at the optimum
    (``uncertainty.sandwich_covariance``, which allows for coloured residuals); the
@@ -178,7 +179,11 @@ def fit_modes(
 
     x = np.concatenate((omega, np.log(zeta), coef))
     if not fixed:
-        x = least_squares(residual, x, jac=jacobian, method="lm", x_scale="jac", max_nfev=50).x
+        lo = np.concatenate((0.8 * omega, np.full(n, np.log(1e-5)), np.full(coef.size, -np.inf)))
+        hi = np.concatenate((1.2 * omega, np.full(n, np.log(0.5)), np.full(coef.size, np.inf)))
+        span = hi[: 2 * n] - lo[: 2 * n]
+        x[: 2 * n] = np.clip(x[: 2 * n], lo[: 2 * n] + 1e-9 * span, hi[: 2 * n] - 1e-9 * span)
+        x = least_squares(residual, x, jac=jacobian, method="trf", bounds=(lo, hi), x_scale="jac", max_nfev=50).x
     omega, zeta, coef = unpack(x)
     J = jacobian(x)
     r = residual(x)
