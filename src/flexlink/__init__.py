@@ -35,6 +35,8 @@ _EXPORTS = {
 
 
 def __getattr__(name: str) -> object:
+    if name == "identify":  # the callable package flexlink.identify
+        return importlib.import_module("flexlink.identify")
     if name not in _EXPORTS:
         raise AttributeError(f"module 'flexlink' has no attribute {name!r}")
     value = getattr(importlib.import_module(_EXPORTS[name]), name)
@@ -43,7 +45,7 @@ def __getattr__(name: str) -> object:
 
 
 def __dir__() -> list[str]:
-    return sorted([*globals(), *_EXPORTS])
+    return sorted([*globals(), *_EXPORTS, "identify"])
 
 
-__all__ = sorted(_EXPORTS)
+__all__ = sorted([*_EXPORTS, "identify"])

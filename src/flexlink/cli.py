@@ -81,6 +81,18 @@ COMMANDS: dict[str, tuple[str, str, str, str]] = {
         "run",
         "compare the two-stage scheme with baseline controllers (compare.md, compare.json, figures)",
     ),
+    "experiment": (
+        "flexlink.identify.commands",
+        "add_experiment_arguments",
+        "run_experiment_command",
+        "run an identification experiment (motor or piezo) on a rig and log it",
+    ),
+    "identify": (
+        "flexlink.identify.commands",
+        "add_identify_arguments",
+        "run_identify_command",
+        "identify eqs. (21), (24), (26) from experiment logs and write a model file",
+    ),
 }
 
 
