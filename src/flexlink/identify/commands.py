@@ -25,6 +25,12 @@ def add_experiment_arguments(parser: argparse.ArgumentParser) -> None:
         help="udp://127.0.0.1:PORT (flexlink emulate or a rig), truth (the truth rig in-process) or sim",
     )
     parser.add_argument("--kind", required=True, choices=("motor", "piezo"), help="which experiment")
+    parser.add_argument(
+        "--key",
+        default=None,
+        metavar="FILE",
+        help="shared session key of a UDP rig (default: $FLEXLINK_KEY_FILE or ~/.config/flexlink/rig.key)",
+    )
     parser.add_argument("--out", required=True, metavar="LOG", help="Arrow run log to write")
     parser.add_argument("--amplitude", type=float, metavar="V", help="multisine peak [V] (motor 1, piezo 10)")
     parser.add_argument("--duration", type=float, metavar="S", help="seconds (60)")
@@ -79,7 +85,7 @@ def run_experiment_command(args: argparse.Namespace) -> int:
     spec = experiment_spec(args)
     if not (math.isfinite(args.sample_time_s) and args.sample_time_s > 0):
         raise ValueError(f"--sample-time must be a positive number of seconds, got {args.sample_time_s}")
-    rig, realtime = open_rig(args.rig, args.sample_time_s, args.allow_remote)
+    rig, realtime = open_rig(args.rig, args.sample_time_s, args.allow_remote, args.key)
     clock = RealTimeClock() if realtime else VirtualClock()
     print(
         f"flexlink experiment: {spec.kind} on {rig.describe()}: multisine {spec.band_hz[0]:g}-{spec.band_hz[1]:g} Hz, "

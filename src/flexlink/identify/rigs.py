@@ -22,8 +22,14 @@ def truth_sim_rig(config: TruthRig | None = None, sample_time_s: float = 1e-3) -
     return DelayedRig(rig, setup.command_delay_samples) if setup.command_delay_samples else rig
 
 
-def open_rig(address: str, sample_time_s: float = 1e-3, allow_remote: bool = False) -> tuple[Rig, bool]:
-    """The rig at ``address`` and whether it runs in real time (see the module docstring)."""
+def open_rig(
+    address: str, sample_time_s: float = 1e-3, allow_remote: bool = False, key_file: str | None = None
+) -> tuple[Rig, bool]:
+    """The rig at ``address`` and whether it runs in real time (see the module docstring).
+
+    A UDP rig authenticates with the shared session key (``key_file``, default the key
+    ``flexlink emulate`` creates, ``runtime.keys.default_key_path``).
+    """
     if address == "truth":
         return truth_sim_rig(None, sample_time_s), False
     if address == "sim":
@@ -33,7 +39,9 @@ def open_rig(address: str, sample_time_s: float = 1e-3, allow_remote: bool = Fal
         return SimRig(paper_platform(), sample_time_s), False
     if address.startswith("udp://"):
         from flexlink.runtime.addresses import parse_udp_url
+        from flexlink.runtime.keys import default_key_path, load_key
         from flexlink.runtime.udp_rig import UdpRig
 
-        return UdpRig(*parse_udp_url(address, allow_remote), sample_time_s=sample_time_s), True
+        key = load_key(key_file if key_file is not None else default_key_path())
+        return UdpRig(*parse_udp_url(address, allow_remote), sample_time_s=sample_time_s, key=key), True
     raise ValueError(f"--rig must be udp://HOST:PORT, truth or sim, got {address!r}")
