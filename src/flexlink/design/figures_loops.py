@@ -41,7 +41,7 @@ def _unwrapped_deg(resp: np.ndarray) -> np.ndarray:
 
 
 def fig_margins(report, plt):
-    """Magnitude, unwrapped phase and Nyquist plot of the servo, outer and stage-2 loops."""
+    """Magnitude, unwrapped phase, Nyquist plot, S and T of the servo, outer and stage-2 loops."""
     p = report.parameters
     loops = [
         ("servo (at V_c)", mg.servo_loop(p.servo, report.ident.motor_gain, report.ident.motor_pole), _sampled_servo),
@@ -49,11 +49,25 @@ def fig_margins(report, plt):
         ("stage 2 (at V_p)", mg.stage2_loop(report.ident, p.piezo), _sampled_stage2),
     ]
     nyquist = math.pi / p.sample_time_s
-    fig, axes = plt.subplots(3, 3, figsize=(14, 10.5))
+    fig, axes = plt.subplots(4, 3, figsize=(14, 13.5))
     for col, ((name, loop, sampled), m) in enumerate(zip(loops, report.margins, strict=True)):
         w = mg.frequency_grid(loop)
         resp = mg.frequency_response(loop, w)
-        ax_m, ax_p, ax_n = axes[:, col]
+        ax_m, ax_p, ax_n, ax_s = axes[:, col]
+        sens = 1.0 / (1.0 + resp)
+        ax_s.semilogx(w, 20 * np.log10(np.abs(sens)), lw=0.9, label=f"|S|, peak {m.sensitivity_peak:.2f}")
+        ax_s.semilogx(
+            w, 20 * np.log10(np.abs(resp * sens)), lw=0.9, label=f"|T|, peak {m.complementary_sensitivity_peak:.2f}"
+        )
+        ax_s.axhline(0, color="k", lw=0.6)
+        ax_s.set_xlabel("frequency [rad/s]")
+        ax_s.set_ylabel("sensitivity [dB]")
+        ax_s.set_title(
+            f"S = 1/(1+L), T = L/(1+L); disk margin {m.disk_margin:.2f} "
+            f"(+/-{m.disk_gain_margin_db:.1f} dB, +/-{m.disk_phase_margin_deg:.0f} deg)",
+            fontsize=9,
+        )
+        ax_s.legend(fontsize=7, loc="lower left")
         ax_m.semilogx(w, 20 * np.log10(np.abs(resp)), lw=0.9, label="continuous")
         ax_p.semilogx(w, _unwrapped_deg(resp), lw=0.9, label="continuous")
         if sampled is not None:
@@ -97,6 +111,6 @@ def fig_margins(report, plt):
         ax_n.legend(fontsize=7, loc="upper right")
         for ax in axes[:, col]:
             ax.grid(alpha=0.3, which="both")
-    fig.suptitle("Loop frequency responses: continuous (solid) and as sampled (dashed)")
+    fig.suptitle("Loop frequency responses: continuous (solid) and as sampled (dashed); sensitivities (bottom)")
     fig.tight_layout()
     return fig

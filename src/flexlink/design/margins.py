@@ -14,7 +14,12 @@ with negative feedback ``u = -L u`` closing it:
 Reported: the range of loop-gain multipliers ``k`` keeping ``A - k B (1 + k D)^-1 C``
 stable (exact, eigenvalues and bisection; the gain margins), the phase margin at the
 gain crossovers and the stability margin ``min |1 + L(jw)|`` (``1/||S||_inf``) from a
-dense frequency grid that resolves each lightly damped mode.
+dense frequency grid that resolves each lightly damped mode; on the same grid the peaks of
+the sensitivity ``S = 1/(1 + L)`` and the complementary sensitivity ``T = L/(1 + L)``
+(``Ms``, ``Mt``) and the balanced disk margin ``alpha = 1/||(S - T)/2||_inf`` with the
+simultaneous gain and phase variations it guarantees, ``[(1 - alpha/2)/(1 + alpha/2),
+(1 + alpha/2)/(1 - alpha/2)]`` and ``+/- 2 atan(alpha/2)`` (Seiler, Packard and Gahinet's
+disk margins; python-control's ``disk_margins`` with ``skew = 0``).
 """
 
 from __future__ import annotations
@@ -43,6 +48,11 @@ class LoopMargins:
     phase_margin_deg: float
     crossover_rad_s: float
     stability_margin: float
+    sensitivity_peak: float = math.nan
+    complementary_sensitivity_peak: float = math.nan
+    disk_margin: float = math.nan
+    disk_gain_margin_db: float = math.nan
+    disk_phase_margin_deg: float = math.nan
 
     def as_dict(self) -> dict[str, object]:
         return {
@@ -52,6 +62,11 @@ class LoopMargins:
             "phase_margin_deg": self.phase_margin_deg,
             "crossover_rad_s": self.crossover_rad_s,
             "stability_margin": self.stability_margin,
+            "sensitivity_peak": self.sensitivity_peak,
+            "complementary_sensitivity_peak": self.complementary_sensitivity_peak,
+            "disk_margin": self.disk_margin,
+            "disk_gain_margin_db": self.disk_gain_margin_db,
+            "disk_phase_margin_deg": self.disk_phase_margin_deg,
         }
 
 
@@ -190,6 +205,10 @@ def margins(name: str, loop: Loop) -> LoopMargins:
         margin = (margin + 180.0) % 360.0 - 180.0
         if abs(margin) < abs(pm):
             pm, wc = margin, float(w[i] + f * (w[i + 1] - w[i]))
+    sens = 1.0 / (1.0 + resp)
+    comp = resp * sens
+    alpha = 1.0 / float(np.max(np.abs(0.5 * (sens - comp))))
+    disk_gm, disk_pm = disk_variations(alpha)
     return LoopMargins(
         name=name,
         gain_range=(lo, hi),
@@ -198,4 +217,17 @@ def margins(name: str, loop: Loop) -> LoopMargins:
         phase_margin_deg=float(pm),
         crossover_rad_s=wc,
         stability_margin=float(np.min(np.abs(1.0 + resp))),
+        sensitivity_peak=float(np.max(np.abs(sens))),
+        complementary_sensitivity_peak=float(np.max(np.abs(comp))),
+        disk_margin=alpha,
+        disk_gain_margin_db=disk_gm,
+        disk_phase_margin_deg=disk_pm,
     )
+
+
+def disk_variations(alpha: float) -> tuple[float, float]:
+    """Gain [dB] and phase [deg] variations a balanced disk margin ``alpha`` guarantees (module docstring)."""
+    if alpha >= 2.0:
+        return math.inf, 90.0 if alpha == 2.0 else math.degrees(2.0 * math.atan(alpha / 2.0))
+    gain = (1.0 + alpha / 2.0) / (1.0 - alpha / 2.0)
+    return 20.0 * math.log10(gain), math.degrees(2.0 * math.atan(alpha / 2.0))

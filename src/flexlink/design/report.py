@@ -307,14 +307,18 @@ def markdown(data: dict, figures: list[str]) -> str:
         *verification_lines(data["verification"]),
         "## Margins",
         "",
-        "| loop | stable gain multipliers | gain margin [dB] | phase margin [deg] at [rad/s] | min abs(1 + L) |",
-        "|---|---|---|---|---|",
+        "| loop | stable gain multipliers | gain margin [dB] | phase margin [deg] at [rad/s] | min abs(1 + L) "
+        "| peak abs(S) | peak abs(T) | disk margin (gain dB, phase deg) |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for name, m in data["margins"].items():
         lo, hi = m["gain_range"]
         lines.append(
             f"| {name} | [{_num(lo)}, {_num(hi)}] | {_num(m['gain_margin_db'], 3)} | "
-            f"{_num(m['phase_margin_deg'], 3)} at {_num(m['crossover_rad_s'], 4)} | {m['stability_margin']:.3f} |"
+            f"{_num(m['phase_margin_deg'], 3)} at {_num(m['crossover_rad_s'], 4)} | {m['stability_margin']:.3f} | "
+            f"{_num(m['sensitivity_peak'], 3)} | {_num(m['complementary_sensitivity_peak'], 3)} | "
+            f"{_num(m['disk_margin'], 3)} (+/-{_num(m['disk_gain_margin_db'], 3)}, "
+            f"+/-{_num(m['disk_phase_margin_deg'], 3)}) |"
         )
     s1, s2 = data["sampled_loops"]["stage 1"], data["sampled_loops"]["stage 2"]
     lines += [
