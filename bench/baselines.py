@@ -107,7 +107,8 @@ def c_source(repeats: int) -> str:
     plant = paper_platform()
     controller = paper_controller()
     case = compile_case(plant, controller, STEP_RAD, DURATION_S)
-    phis, gams, c_out, d_vp, coupling, plant_f = case.plant
+    phis_t, gams, c_out, d_vp, coupling, plant_f = case.plant
+    phis = np.ascontiguousarray(phis_t.transpose(0, 1, 3, 2))  # the kernel keeps Phi transposed; C uses rows
     sos, ctrl_f, ctrl_i = case.ctrl
     sp_t, sp_v = case.schedule
     ints = {

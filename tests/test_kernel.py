@@ -1,4 +1,4 @@
-"""The compiled kernel against the pure-Python reference loop (``simulate``), scenario by scenario."""
+"""The compiled kernel (``simulate``'s default) against the pure-Python reference loop, scenario by scenario."""
 
 from __future__ import annotations
 
@@ -17,10 +17,11 @@ from flexlink.control.controller import TwoStageController
 from flexlink.control.paper import paper_controller, paper_controller_parameters
 from flexlink.control.parameters import SwitchingParameters
 from flexlink.model.platform import paper_platform
+from flexlink.model.truth import truth_rig
 from flexlink.sim import flatten
 from flexlink.sim import kernel as K
 from flexlink.sim.batch import simulate_compiled
-from flexlink.sim.simulator import IdealSensors, simulate
+from flexlink.sim.simulator import IdealSensors, simulate, simulate_reference
 from flexlink.sim.stepper import HybridStepper
 
 FLOAT_SIGNALS = ("theta_m", "theta_t", "gamma_coup", "v_tip", "V_m", "V_p", "reference", "t")
@@ -71,6 +72,17 @@ SCENARIOS = {
     "saturation_V_p": (_plant(), lambda: _controller(V_p_max=0.3), 0.5, 5.0, {}),
     "command_delay": (_plant(), _controller, 0.5, 6.0, {"command_delay_samples": 3}),
     "two_modes_late_setpoint": (_plant(n_modes=2), _controller, [(0.5, -0.4)], 6.0, {}),
+    "physical_8_modes_friction_brake": (
+        replace(
+            truth_rig(n_modes=8).plant,
+            motor=replace(truth_rig(n_modes=8).plant.motor, coulomb_friction_N_m=0.03, static_friction_N_m=0.05),
+        ),
+        _controller,
+        [(0.0, 0.4), (5.0, -0.1)],
+        9.0,
+        {},
+    ),
+    "physical_12_modes": (truth_rig(n_modes=12).plant, lambda: _controller("paper"), 0.3, 4.0, {}),
     "initial_state_and_window": (
         _plant(),
         _controller,
@@ -87,38 +99,69 @@ def _max_diff(a, b):
 
 @pytest.fixture(scope="module")
 def runs():
-    """Each scenario once through ``simulate`` (reference), once per kernel mode."""
+    """Each scenario through the reference, ``simulate``'s default and ``simulate_compiled(exact=False)``."""
     out = {}
     for name, (plant, make, reference, duration_s, kwargs) in SCENARIOS.items():
+        ref_ctrl, default_ctrl, fast_ctrl = make(), make(), make()
+        ref = simulate(plant, ref_ctrl, reference, duration_s, engine="reference", **kwargs)
+        default = simulate(plant, default_ctrl, reference, duration_s, **kwargs)
         stepper = HybridStepper(plant, 1e-3)
-        ref_ctrl, exact_ctrl, fast_ctrl = make(), make(), make()
-        ref = simulate(plant, ref_ctrl, reference, duration_s, stepper=stepper, **kwargs)
-        exact = simulate_compiled(plant, exact_ctrl, reference, duration_s, stepper=stepper, **kwargs)
         fast = simulate_compiled(plant, fast_ctrl, reference, duration_s, stepper=stepper, exact=False, **kwargs)
-        out[name] = (ref, exact, fast, ref_ctrl, exact_ctrl, fast_ctrl)
+        out[name] = (ref, default, fast, ref_ctrl, default_ctrl, fast_ctrl)
     return out
 
 
 @pytest.mark.parametrize("name", SCENARIOS)
-def test_exact_kernel_reproduces_the_reference_series(runs, name):
-    ref, exact, _, ref_ctrl, exact_ctrl, _ = runs[name]
-    for signal in FLOAT_SIGNALS:
-        assert _max_diff(getattr(ref, signal), getattr(exact, signal)) <= 1e-12, signal
-    for signal in DISCRETE_SIGNALS:
-        np.testing.assert_array_equal(getattr(ref, signal), getattr(exact, signal), err_msg=signal)
-        assert getattr(ref, signal).dtype == getattr(exact, signal).dtype
-    assert exact_ctrl.state == ref_ctrl.state  # the controller is left where simulate leaves it
+def test_default_simulate_is_bit_identical_to_the_reference(runs, name):
+    ref, default, fast, ref_ctrl, default_ctrl, fast_ctrl = runs[name]
+    for run in (default, fast):
+        for signal in FLOAT_SIGNALS + DISCRETE_SIGNALS:
+            a, b = getattr(ref, signal), getattr(run, signal)
+            assert a.dtype == b.dtype, signal
+            np.testing.assert_array_equal(a, b, err_msg=signal, strict=True)  # every bit, not a tolerance
+    assert default_ctrl.state == ref_ctrl.state  # the controller is left where the reference leaves it
+    assert fast_ctrl.state == ref_ctrl.state
 
 
-@pytest.mark.parametrize("name", SCENARIOS)
-def test_plain_loop_kernel_differs_only_by_rounding(runs, name):
-    ref, _, fast, _, _, fast_ctrl = runs[name]
-    for signal in DISCRETE_SIGNALS:
-        np.testing.assert_array_equal(getattr(ref, signal), getattr(fast, signal), err_msg=signal)
-    assert _max_diff(ref.theta_t, fast.theta_t) <= 1e-9
-    assert _max_diff(ref.V_m, fast.V_m) <= 1e-7
-    assert _max_diff(ref.V_p, fast.V_p) <= 1e-7
-    assert fast_ctrl.state.supervisor.stage == runs[name][3].state.supervisor.stage
+def test_the_default_engine_is_the_kernel(monkeypatch):
+    from flexlink.sim import batch
+
+    calls = []
+    real = batch.simulate_compiled
+    monkeypatch.setattr(batch, "simulate_compiled", lambda *a, **k: calls.append(a) or real(*a, **k))
+    plant = _plant()
+    simulate(plant, paper_controller(), 0.5, 0.2)
+    assert len(calls) == 1
+    simulate(plant, paper_controller(), 0.5, 0.2, engine="reference")
+    assert len(calls) == 1
+    with pytest.raises(ValueError, match="engine"):
+        simulate(plant, paper_controller(), 0.5, 0.2, engine="fast")
+
+
+def test_unsupported_arguments_fall_back_with_one_notice(caplog):
+    from flexlink.sim import simulator
+
+    class ScaledSensors:
+        """Reads theta_m 1 % high: not something the kernel compiles."""
+
+        def measure(self, k, theta_m, gamma_coup, theta_t, v_tip, aim_rad):
+            from flexlink.control.controller import Measurement
+
+            return Measurement(1.01 * theta_m, gamma_coup, 0.0, False)
+
+    simulator._noticed.clear()
+    plant = _plant()
+    with caplog.at_level("WARNING", logger="flexlink.sim"):
+        a = simulate(plant, paper_controller(), 0.5, 0.3, sensors=ScaledSensors())
+        b = simulate(plant, paper_controller(), 0.5, 0.3, sensors=ScaledSensors())
+    notices = [r for r in caplog.records if r.name == "flexlink.sim"]
+    assert len(notices) == 1 and "ScaledSensors" in notices[0].getMessage()
+    assert "\n" not in notices[0].getMessage() and "reference" in notices[0].getMessage()
+    ref = simulate_reference(plant, paper_controller(), 0.5, 0.3, sensors=ScaledSensors())
+    np.testing.assert_array_equal(a.V_m, ref.V_m)
+    np.testing.assert_array_equal(b.V_m, ref.V_m)
+    # the sensors matter: the 1 % bias changes the commands the ideal run gives
+    assert np.max(np.abs(a.V_m - simulate(plant, paper_controller(), 0.5, 0.3).V_m)) > 1e-3
 
 
 def test_scenarios_cover_what_they_claim(runs):
@@ -142,12 +185,12 @@ def test_continuing_from_the_controller_state():
     plant = _plant()
     stepper = HybridStepper(plant, 1e-3)
     ref_ctrl, ker_ctrl = paper_controller(), paper_controller()
-    simulate(plant, ref_ctrl, 0.5, 3.0, stepper=stepper)
+    simulate_reference(plant, ref_ctrl, 0.5, 3.0, stepper=stepper)
     simulate_compiled(plant, ker_ctrl, 0.5, 3.0, stepper=stepper)
     assert ker_ctrl.state == ref_ctrl.state
-    ref = simulate(plant, ref_ctrl, 0.5, 3.0, stepper=stepper)  # the rig restarts at rest, the controller does not
+    ref = simulate_reference(plant, ref_ctrl, 0.5, 3.0, stepper=stepper)  # the rig restarts at rest, not the controller
     ker = simulate_compiled(plant, ker_ctrl, 0.5, 3.0, stepper=stepper)
-    assert _max_diff(ref.V_m, ker.V_m) <= 1e-12
+    np.testing.assert_array_equal(ref.V_m, ker.V_m)
     np.testing.assert_array_equal(ref.stage, ker.stage)
 
 
@@ -174,9 +217,10 @@ def test_kernel_propagators_match_scipy_expm(locked, n_modes):
     plant = _plant(n_modes=n_modes)
     a, b = plant.matrices(locked)
     levels, dt = 20, 1e-3
-    phis = np.empty((levels + 1, a.shape[0], a.shape[0]))
+    phis_t = np.empty((levels + 1, a.shape[0], a.shape[0]))
     gams = np.empty((levels + 1, a.shape[0], b.shape[1]))
-    K.dyadic_propagators(a, b, dt, phis, gams)
+    K.dyadic_propagators(a, b, dt, phis_t, gams)
+    phis = phis_t.transpose(0, 2, 1)
     n, m = b.shape
     for k in (0, 1, 5, 12, levels):
         aug = np.zeros((n + m, n + m))

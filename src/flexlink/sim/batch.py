@@ -1,15 +1,14 @@
 """Compiled runs: one (``simulate_compiled``) or many at once (``simulate_batch``).
 
 Both run the numba kernel (``flexlink.sim.kernel``), which repeats the loop of
-``flexlink.sim.simulator.simulate`` with ideal sensors. ``simulate_compiled`` uses the
-same ``HybridStepper`` propagators as ``simulate`` and returns the same
-``SimulationResult``; ``simulate_batch`` computes each plant's propagators in the
-kernel and returns the ``run_metrics`` figures of every case as arrays (and, on
-request, the time series), spreading chunks of cases over threads (the kernel releases
-the GIL) or forked worker processes. Both cost the same CPU time per case (about
-1.2 ms for a 10 s maneuver); numba's ``prange`` was measured too and was no faster,
-and it adds a compile and threading-layer constraints, so it is not offered
-(docs/performance.md).
+``flexlink.sim.simulator.simulate_reference`` with ideal sensors. ``simulate_compiled``
+(what ``flexlink.simulate`` runs by default) uses the same cached ``HybridStepper``
+propagators as the reference and returns the same ``SimulationResult`` to the last
+bit; ``simulate_batch`` computes each plant's propagators in the kernel and returns the
+``run_metrics`` figures of every case as arrays (and, on request, the time series),
+spreading chunks of cases over threads (the kernel releases the GIL) or forked worker
+processes. numba's ``prange`` was measured too and was no faster, and it adds a compile
+and threading-layer constraints, so it is not offered (docs/performance.md).
 """
 
 from __future__ import annotations
@@ -27,7 +26,7 @@ import numpy as np
 from flexlink.control.controller import TwoStageController
 from flexlink.control.parameters import ControllerParameters
 from flexlink.model.plant import FlexibleLinkPlant
-from flexlink.sim import flatten
+from flexlink.sim import flatten, jit_cache
 from flexlink.sim import kernel as K
 from flexlink.sim.metrics import RESIDUAL_WINDOW_S, SETTLING_TOL_RAD, RunMetrics
 from flexlink.sim.result import SimulationResult
@@ -85,15 +84,19 @@ class CompiledCase:
         return replace(self, state=tuple(a.copy() for a in self.state), x=self.x.copy())
 
     def run(self, exact: bool = True, record: bool = True) -> tuple[np.ndarray, SimulationResult | None]:
-        """``(metrics, result)``: ``metrics[kernel.M_*]`` as ``run_metrics`` defines them."""
+        """``(metrics, result)``: ``metrics[kernel.M_*]`` as ``run_metrics`` defines them.
+
+        ``exact`` is accepted for compatibility: every run now reproduces the reference exactly.
+        """
         n = self.n_samples if record else 1
-        series_f = np.zeros((K.R_FLOAT_SIZE, n))
-        series_i = np.zeros((K.R_INT_SIZE, n), dtype=np.int8)
+        series_f = np.empty((K.R_FLOAT_SIZE, n))
+        series_i = np.empty((K.R_INT_SIZE, n), dtype=np.int8)
         metrics = np.zeros(K.M_SIZE)
         metric_q = flatten.metric_settings(0.0, SETTLING_TOL_RAD, RESIDUAL_WINDOW_S)
         out = (series_f, series_i, metrics)
         args = (self.plant, self.ctrl, self.state, self.schedule, self.x, self.n_samples, self.delay, metric_q)
-        K.run_case(*args, bool(exact), bool(record), out, K.work_buffers(self.x.shape[0], self.delay))
+        jit_cache.before_kernel("run_case")
+        K.run_case(*args, bool(record), out, K.work_buffers(self.x.shape[0], self.delay))
         return metrics, _result(series_f, series_i, self.n_samples, self.sample_time_s) if record else None
 
 
@@ -107,21 +110,24 @@ def compile_case(
     sensors: SensorModel | None = None,
     command_delay_samples: int = 0,
 ) -> CompiledCase:
-    """Check and pack the arguments of ``simulate`` (same checks, same messages)."""
-    run = prepare_run(plant, controller, reference, duration_s, x0, stepper, command_delay_samples)
+    """Check and pack the arguments of ``simulate`` (same checks, same messages).
+
+    The plant's part (propagators included) comes from ``flatten.kernel_plant``'s cache:
+    the same propagators ``HybridStepper`` uses, so the run is the reference's to the bit.
+    """
+    run = prepare_run(plant, controller, reference, duration_s, x0, stepper, command_delay_samples, False)
     if sensors is not None and type(sensors) is not IdealSensors:
         raise ValueError(
             "sensors: the compiled kernel supports only ideal sensors (None or IdealSensors), "
-            f"got {type(sensors).__name__}; use flexlink.sim.simulator.simulate for other sensor models"
+            f"got {type(sensors).__name__}; use flexlink.simulate(..., engine='reference') for other sensor models"
         )
-    fp = flatten.flat_plant(plant, None if sensors is None else sensors.window_rad)
+    if stepper is not None and type(stepper) is not HybridStepper:
+        raise ValueError(f"stepper: the compiled kernel supports HybridStepper only, got {type(stepper).__name__}")
+    levels = BATCH_LEVELS if stepper is None else stepper.levels
+    window = None if sensors is None else sensors.window_rad
     fc = flatten.flat_controller(controller)
-    # the stepper's own propagators, exactly as simulate() uses them
-    slip, locked = run.stepper.propagators
-    phis = np.ascontiguousarray(np.stack([slip[0], locked[0]]))
-    gams = np.ascontiguousarray(np.stack([slip[1], locked[1]]))
     return CompiledCase(
-        plant=(phis, gams, fp.c_out, fp.d_vp, fp.coupling, fp.plant_f),
+        plant=flatten.kernel_plant(plant, controller.sample_time_s, levels, window),
         ctrl=(fc.sos, fc.ctrl_f, fc.ctrl_i),
         state=(fc.sos_state, fc.window, fc.state_f, fc.state_i),
         schedule=flatten.setpoint_arrays(run.setpoints),
@@ -147,10 +153,10 @@ def simulate_compiled(
     """``simulate`` run by the compiled kernel: same arguments, same result, same final controller state.
 
     Only ideal sensors (``None`` or ``IdealSensors``) are compiled; other sensor models
-    need ``simulate``. ``exact`` computes the plant's matrix-vector products with
-    numpy's BLAS, as ``simulate`` does, so the series agree to the last bit; with
-    ``exact=False`` plain loops (faster) sum in another order, and the series differ
-    by rounding amplified by the loop gains (about 1e-11 V on the paper's maneuver).
+    raise ``ValueError`` (``flexlink.simulate`` falls back to the reference for them).
+    The series are those of ``simulate(..., engine="reference")`` to the last bit (both
+    sum every product in the same order); ``exact`` is accepted for compatibility and
+    changes nothing.
     """
     case = compile_case(plant, controller, reference, duration_s, x0, stepper, sensors, command_delay_samples)
     _, result = case.run(exact=exact, record=True)
@@ -275,9 +281,9 @@ def flatten_batch(
 
 def _run_range(batch: flatten.FlatBatch, lo: int, hi: int, offset: int, settings: tuple) -> None:
     """Cases ``lo..hi-1`` into rows ``case - offset`` of the output arrays in ``settings`` (releases the GIL)."""
-    metric_q, exact, record, series_f, series_i, metrics = settings
+    metric_q, _exact, record, series_f, series_i, metrics = settings
     data = (batch.plants, batch.controllers, batch.references, batch.cases)
-    K.run_cases(lo, hi, offset, data, BATCH_LEVELS, metric_q, exact, record, (series_f, series_i, metrics))
+    K.run_cases(lo, hi, offset, data, BATCH_LEVELS, metric_q, record, (series_f, series_i, metrics))
 
 
 def _fork_worker(lo: int, hi: int) -> tuple[int, int, np.ndarray, np.ndarray | None, np.ndarray | None]:
@@ -332,8 +338,8 @@ def simulate_batch(
     ``return_series`` it is ``88 * n_samples`` bytes per case.
 
     Propagators are computed in the kernel (``kernel.dyadic_propagators``, within about
-    1e-14 of ``HybridStepper``'s) and the products use plain loops unless ``exact``
-    (numpy's BLAS, slower): results match ``simulate`` + ``run_metrics`` to rounding.
+    1e-14 of ``HybridStepper``'s), so results match ``simulate`` + ``run_metrics`` to
+    rounding (``exact`` is accepted for compatibility and changes nothing).
     ``move_start_s``, ``tol_rad`` and ``residual_window_s`` are those of ``run_metrics``.
     """
     if backend not in BACKENDS:
@@ -341,6 +347,7 @@ def simulate_batch(
     if int(n_workers) != n_workers or n_workers < 1:
         raise ValueError(f"n_workers must be a positive integer, got {n_workers!r}")
     batch = flatten_batch(plants, controllers, references, duration_s, command_delay_samples)
+    jit_cache.before_kernel("run_cases")
     n_cases = batch.n_cases
     n_max = batch.max_samples
     if chunk_size is None:

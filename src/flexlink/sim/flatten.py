@@ -4,11 +4,17 @@ Index constants (``kernel.P_*``, ``C_*``, ``K_*``, ``S_*``) name the entries. A 
 (``FlatBatch``) stacks the distinct plants, controllers and schedules, padded to the
 largest number of modes, filters, window length and set-points, and maps each case to
 one of each by index, so a controller or schedule shared by 10,000 cases is stored once.
+
+``kernel_plant`` packs what one compiled run needs of a plant (propagators included)
+and keeps the last ``propagators.CACHE_SIZE`` of them, keyed by a digest of every array
+and number packed, so a plant built again with the same parameters costs one lookup.
 """
 
 from __future__ import annotations
 
 import sys
+import threading
+from collections import OrderedDict
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -19,6 +25,7 @@ from flexlink.control.controller import ControllerState, TwoStageController
 from flexlink.control.supervisor import Stage, SupervisorState
 from flexlink.model.plant import FlexibleLinkPlant
 from flexlink.sim import kernel as K
+from flexlink.sim import propagators
 
 COMPENSATED_SUM = sys.version_info >= (3, 12)
 """Python's ``sum`` of floats is Neumaier-compensated from 3.12 on; the kernel follows it."""
@@ -58,6 +65,17 @@ def flat_plant(plant: FlexibleLinkPlant, window_rad: float | None = None) -> Fla
     slip = plant.matrices(locked=False)
     locked = plant.matrices(locked=True)
     c_out, d_out = plant.output_matrices()
+    return FlatPlant(
+        a=np.ascontiguousarray(np.stack([slip[0], locked[0]])),
+        b=np.ascontiguousarray(np.stack([slip[1], locked[1]])),
+        c_out=np.ascontiguousarray(c_out),
+        d_vp=np.ascontiguousarray(d_out[:, 1]),
+        coupling=np.array(plant.link.coupling_N_m, dtype=float),
+        plant_f=_plant_scalars(plant, window_rad),
+    )
+
+
+def _plant_scalars(plant: FlexibleLinkPlant, window_rad: float | None) -> np.ndarray:
     mot = plant.motor
     plant_f = np.zeros(K.P_SIZE)
     plant_f[K.P_NKM] = mot.nKm_N_m_per_V
@@ -67,14 +85,54 @@ def flat_plant(plant: FlexibleLinkPlant, window_rad: float | None = None) -> Fla
     plant_f[K.P_VP_MAX] = plant.V_p_max
     plant_f[K.P_WINDOW] = plant.vibrometer_window_rad if window_rad is None else window_rad
     plant_f[K.P_HUB_PEA] = plant.link.hub_pea_N_m_per_V
-    return FlatPlant(
-        a=np.ascontiguousarray(np.stack([slip[0], locked[0]])),
-        b=np.ascontiguousarray(np.stack([slip[1], locked[1]])),
-        c_out=np.ascontiguousarray(c_out),
-        d_vp=np.ascontiguousarray(d_out[:, 1]),
-        coupling=np.array(plant.link.coupling_N_m, dtype=float),
-        plant_f=plant_f,
+    return plant_f
+
+
+KernelPlant = tuple[np.ndarray, ...]
+"""``(phis_t, gams, c_out, d_vp, coupling, plant_f)``: the ``plant`` argument of ``kernel.run_case``."""
+
+_KERNEL_PLANTS: OrderedDict[bytes, KernelPlant] = OrderedDict()
+_KERNEL_LOCK = threading.Lock()
+
+
+def kernel_plant(plant: FlexibleLinkPlant, sample_time_s: float, levels: int, window_rad: float | None) -> KernelPlant:
+    """``plant`` packed for ``kernel.run_case`` with its dyadic propagators (cached: do not modify them).
+
+    The arrays stay writeable: numba types read-only arrays apart, which would compile
+    ``run_case`` a second time.
+    """
+    slip = plant.matrices(locked=False)
+    locked = plant.matrices(locked=True)
+    c_out, d_out = plant.output_matrices()
+    plant_f = _plant_scalars(plant, window_rad)
+    coupling = np.array(plant.link.coupling_N_m, dtype=float)
+    key = propagators.matrices_digest(*slip, *locked, c_out, d_out, coupling, plant_f, float(sample_time_s), levels)
+    with _KERNEL_LOCK:
+        hit = _KERNEL_PLANTS.get(key)
+        if hit is not None:
+            _KERNEL_PLANTS.move_to_end(key)
+            return hit
+    (phi_s, gam_s), (phi_l, gam_l) = propagators.plant_propagators(slip, locked, sample_time_s, levels)
+    packed = (
+        np.ascontiguousarray(np.stack([phi_s, phi_l]).transpose(0, 1, 3, 2)),
+        np.ascontiguousarray(np.stack([gam_s, gam_l])),
+        np.ascontiguousarray(c_out),
+        np.ascontiguousarray(d_out[:, 1]),
+        coupling,
+        plant_f,
     )
+    with _KERNEL_LOCK:
+        _KERNEL_PLANTS[key] = packed
+        while len(_KERNEL_PLANTS) > propagators.CACHE_SIZE:
+            _KERNEL_PLANTS.popitem(last=False)
+    return packed
+
+
+def clear_setup_cache() -> None:
+    """Forget every cached per-plant set-up (packed plants and propagators)."""
+    with _KERNEL_LOCK:
+        _KERNEL_PLANTS.clear()
+    propagators.clear_cache()
 
 
 def _sos_rows(sections: Sequence[SecondOrderSection]) -> np.ndarray:

@@ -1,35 +1,34 @@
 """The sampled-data loop of ``simulate`` compiled with numba, metrics included.
 
-One call of ``run_case`` is one run of ``flexlink.sim.simulator.simulate`` with ideal
-sensors: per sample the set-point schedule, the outputs ``C x + D V_p`` (eqs. 8, 9),
-the vibrometer window, ``TwoStageController.step`` (stage 1 eqs. 12, 22-25, stage 2
-eq. 27, the supervisor of Fig. 6 / eq. 20 with both rules), the command delay line and
-``HybridStepper.advance`` (exact ZOH per regime, stick-slip located on the dyadic grid,
-brake). Every operation mirrors the reference in kind and order (same propagators,
-same sums from left to right, same comparisons). With ``blas`` the plant's
-matrix-vector products call the BLAS routine behind numpy's ``@`` (``_gemv``, through
-numba's own ``np.dot`` binding), and the series are bit-identical to the reference's;
-with plain loops (faster) they differ by rounding amplified by the loop gains.
+One call of ``run_case`` is one run of ``flexlink.sim.simulator.simulate_reference``
+with ideal sensors: per sample the set-point schedule, the outputs ``C x + D V_p``
+(eqs. 8, 9), the vibrometer window, ``TwoStageController.step`` (stage 1 eqs. 12,
+22-25, stage 2 eq. 27, the supervisor of Fig. 6 / eq. 20 with both rules), the command
+delay line and ``HybridStepper.advance`` (exact ZOH per regime, stick-slip located on
+the dyadic grid, brake). Every operation mirrors the reference in kind and order (same
+propagators, every product summed row by row from left to right as
+``flexlink.sim.propagators.row_sums`` does, same comparisons), so the series are
+bit-identical to the reference's.
 
 The data come as flat arrays (``flexlink.sim.flatten`` packs them; the index constants
-below name their entries). ``run_cases`` runs a range of cases of a padded batch
-(threads run disjoint ranges at once), computing each plant's propagators in the kernel
-(``dyadic_propagators``: Taylor series at the finest level, then the squarings
-``E <- 2 E + E^2`` of ``E = exp(M h) - I``, which keep full relative accuracy).
+below name their entries). Propagators are stored transposed (``phis_t[r, k] =
+Phi_k^T``): the product ``Phi x`` then runs over contiguous columns, all rows at once
+(vectorised), each row still summed in the order ``j = 0..n-1``. ``run_cases`` runs a
+range of cases of a padded batch (threads run disjoint ranges at once), computing each
+plant's propagators in the kernel (``dyadic_propagators``).
 
-All functions are ``cache=True`` (a second process loads the machine code from
-``__pycache__``) and ``nogil=True`` (threads run cases in parallel); the per-sample
-ones also ``_nrt=False`` (see ``HOT``). Keep every jitted function in this module:
-numba's cache does not see changes in other modules.
+All functions are ``cache=True`` (a second process loads the machine code from the
+cache, see docs/performance.md) and ``nogil=True`` (threads run cases in parallel); the
+per-sample ones also ``_nrt=False`` (see ``HOT``). Keep every jitted function in this
+module: numba's cache does not see changes in other modules. Only ``run_case`` and
+``run_cases`` are called from Python, each with one signature, so a process compiles
+(or loads) at most these two.
 """
 
 from __future__ import annotations
 
 import numpy as np
 from numba import njit
-from numba.core import cgutils, types
-from numba.extending import intrinsic
-from numba.np import linalg as numba_linalg
 
 HOT = {"cache": True, "nogil": True, "_nrt": False}
 """Options of the per-sample functions: without numba's reference counting (NRT), which
@@ -231,65 +230,21 @@ def controller_step(sos, ctrl_f, ctrl_i, sos_state, window, state_f, state_i, th
 # ----------------------------------------------------------------------------- plant
 
 
-@intrinsic
-def _gemv(typingctx, matrix, vector, out):
-    """``out = matrix @ vector`` through numba's BLAS binding, the one ``np.dot`` uses (no NRT needed)."""
-    numba_linalg.ensure_blas()
-    if not (isinstance(matrix, types.Array) and matrix.layout == "C" and matrix.ndim == 2):
-        raise TypeError("_gemv needs a C-contiguous 2-d matrix")
-
-    def codegen(context, builder, sig, args):
-        mat = context.make_array(sig.args[0])(context, builder, args[0])
-        vec = context.make_array(sig.args[1])(context, builder, args[1])
-        res = context.make_array(sig.args[2])(context, builder, args[2])
-        shapes = cgutils.unpack_tuple(builder, mat.shape)
-        numba_linalg.call_xxgemv(context, builder, True, sig.args[0], shapes, mat.data, vec.data, res.data)
-        return context.get_dummy_value()
-
-    return types.none(matrix, vector, out), codegen
-
-
 @njit(**HOT)
-def _propagate(phis, gams, regime_set, level, x, V_m, V_p, gamma_f, out, work, blas):
-    """``out = Phi_level @ x + Gamma_level @ [V_m, V_p, gamma_f]``.
+def _propagate(phis_t, gams, regime_set, level, x, V_m, V_p, gamma_f, out):
+    """``out = Phi_level @ x + Gamma_level @ [V_m, V_p, gamma_f]``, rows summed left to right.
 
-    ``blas``: the BLAS products of ``np.dot``, bit-identical to ``HybridStepper``'s numpy
-    products; otherwise plain loops, each row summed left to right, four rows at a time.
+    ``phis_t[regime_set, level]`` is ``Phi^T``: column ``j`` of ``Phi`` is contiguous,
+    so ``out += Phi[:, j] x_j`` for ``j = 0..n-1`` runs over all rows at once.
     """
     n = x.shape[0]
-    if blas:
-        u = work[2, :3]
-        u[0] = V_m
-        u[1] = V_p
-        u[2] = gamma_f
-        _gemv(phis[regime_set, level], x, work[0])
-        _gemv(gams[regime_set, level], u, work[1])
+    x0 = x[0]
+    for i in range(n):
+        out[i] = phis_t[regime_set, level, 0, i] * x0
+    for j in range(1, n):
+        xj = x[j]
         for i in range(n):
-            out[i] = work[0, i] + work[1, i]
-        return
-    i = 0
-    while i + 4 <= n:
-        a0 = 0.0
-        a1 = 0.0
-        a2 = 0.0
-        a3 = 0.0
-        for j in range(n):
-            xj = x[j]
-            a0 += phis[regime_set, level, i, j] * xj
-            a1 += phis[regime_set, level, i + 1, j] * xj
-            a2 += phis[regime_set, level, i + 2, j] * xj
-            a3 += phis[regime_set, level, i + 3, j] * xj
-        out[i] = a0
-        out[i + 1] = a1
-        out[i + 2] = a2
-        out[i + 3] = a3
-        i += 4
-    while i < n:
-        a0 = 0.0
-        for j in range(n):
-            a0 += phis[regime_set, level, i, j] * x[j]
-        out[i] = a0
-        i += 1
+            out[i] += phis_t[regime_set, level, j, i] * xj
     for i in range(n):
         g = gams[regime_set, level, i, 0] * V_m + gams[regime_set, level, i, 1] * V_p
         out[i] = out[i] + (g + gams[regime_set, level, i, 2] * gamma_f)
@@ -304,8 +259,8 @@ def _copy(src, dst):
 @njit(**HOT)
 def _drive_torque(plant_f, coupling, x, V_m, V_p):
     """``HybridStepper.drive_torque``: ``n K_m V_m - Gamma_hub`` [N m]."""
-    acc = 0.0
-    for i in range(coupling.shape[0]):
+    acc = coupling[0] * x[2]
+    for i in range(1, coupling.shape[0]):
         acc += coupling[i] * x[2 + 2 * i]
     return plant_f[P_NKM] * V_m - (acc + plant_f[P_HUB_PEA] * V_p)
 
@@ -319,9 +274,9 @@ def _leave_rest(plant_f, coupling, x, V_m, V_p):
 
 
 @njit(**HOT)
-def _advance_with_events(phis, gams, plant_f, coupling, x, x_try, work, blas, regime, V_m, V_p):
+def _advance_with_events(phis_t, gams, plant_f, coupling, x, x_try, regime, V_m, V_p):
     """``HybridStepper._advance_with_events``: regime changes bracketed on the dyadic grid."""
-    levels = phis.shape[1] - 1
+    levels = phis_t.shape[1] - 1
     full = 1 << levels
     fc = plant_f[P_FC]
     fs = plant_f[P_FS]
@@ -335,7 +290,7 @@ def _advance_with_events(phis, gams, plant_f, coupling, x, x_try, work, blas, re
         while s > 1:
             s >>= 1
             level -= 1
-        _propagate(phis, gams, LOCKED if regime == STUCK else SLIP, level, x, V_m, V_p, regime * fc, x_try, work, blas)
+        _propagate(phis_t, gams, LOCKED if regime == STUCK else SLIP, level, x, V_m, V_p, regime * fc, x_try)
         if regime == STUCK:
             event = abs(_drive_torque(plant_f, coupling, x_try, V_m, V_p)) > fs
         else:
@@ -359,7 +314,7 @@ def _advance_with_events(phis, gams, plant_f, coupling, x, x_try, work, blas, re
 
 
 @njit(**HOT)
-def advance(phis, gams, plant_f, coupling, frictionless, x, x_try, work, blas, regime, V_m, V_p, braked):
+def advance(phis_t, gams, plant_f, coupling, frictionless, x, x_try, regime, V_m, V_p, braked):
     """``HybridStepper.advance`` in place on ``x``; returns the new regime."""
     vm_max = plant_f[P_VM_MAX]
     vp_max = plant_f[P_VP_MAX]
@@ -373,30 +328,31 @@ def advance(phis, gams, plant_f, coupling, frictionless, x, x_try, work, blas, r
         V_p = vp_max
     if braked:
         x[1] = 0.0
-        _propagate(phis, gams, LOCKED, 0, x, V_m, V_p, 0.0, x_try, work, blas)
+        _propagate(phis_t, gams, LOCKED, 0, x, V_m, V_p, 0.0, x_try)
         _copy(x_try, x)
         return STUCK
     if frictionless:
         new_regime = 1 if x[1] >= 0 else -1
-        _propagate(phis, gams, SLIP, 0, x, V_m, V_p, 0.0, x_try, work, blas)
+        _propagate(phis_t, gams, SLIP, 0, x, V_m, V_p, 0.0, x_try)
         _copy(x_try, x)
         return new_regime
     if regime == STUCK or x[1] == 0.0:
         regime = _leave_rest(plant_f, coupling, x, V_m, V_p)
         if regime == STUCK and x[1] != 0.0:
             x[1] = 0.0
-    return _advance_with_events(phis, gams, plant_f, coupling, x, x_try, work, blas, regime, V_m, V_p)
+    return _advance_with_events(phis_t, gams, plant_f, coupling, x, x_try, regime, V_m, V_p)
 
 
 @njit(cache=True, nogil=True)
-def dyadic_propagators(a, b, dt, phis, gams):
-    """ZOH propagators over ``dt / 2^k`` into ``phis[k]`` (n, n) and ``gams[k]`` (n, m), k = 0..levels.
+def dyadic_propagators(a, b, dt, phis_t, gams):
+    """ZOH propagators over ``dt / 2^k`` into ``phis_t[k]`` (``Phi_k^T``) and ``gams[k]`` (n, m), k = 0..levels.
 
-    ``E(h) = exp(M h) - I`` of the augmented ``M = [[A, B], [0, 0]]`` (only its top n
-    rows are non-zero): a Taylor series where ``|M h|_1 <= 1/2``, then
-    ``E(2h) = 2 E(h) + E(h)^2`` level by level, so ``Phi = I + E[:, :n]``, ``Gamma = E[:, n:]``.
+    ``flexlink.sim.propagators.dyadic_propagators`` in loops: ``E(h) = exp(M h) - I`` of
+    the augmented ``M = [[A, B], [0, 0]]`` (only its top n rows are non-zero), a Taylor
+    series where ``|M h|_1 <= 1/2``, then ``E(2h) = 2 E(h) + E(h)^2`` level by level, so
+    ``Phi = I + E[:, :n]``, ``Gamma = E[:, n:]`` (the same to rounding, not bit for bit).
     """
-    levels = phis.shape[0] - 1
+    levels = phis_t.shape[0] - 1
     n = a.shape[0]
     width = n + b.shape[1]
     h = dt / 2.0**levels
@@ -439,7 +395,7 @@ def dyadic_propagators(a, b, dt, phis, gams):
             k = levels - (step - extra)
             for i in range(n):
                 for j in range(n):
-                    phis[k, i, j] = e[i, j] + (1.0 if i == j else 0.0)
+                    phis_t[k, j, i] = e[i, j] + (1.0 if i == j else 0.0)
                 for j in range(n, width):
                     gams[k, i, j - n] = e[i, j]
             if k == 0:
@@ -466,32 +422,31 @@ def _nan_max(current, value):
     return current
 
 
-@njit(cache=True, nogil=True)
-def work_buffers(n_states, delay):
-    """Scratch arrays of ``run_case``: ``(x_try, work, outputs, pending V_m, V_p, brake)``."""
+def work_buffers(n_states: int, delay: int) -> tuple[np.ndarray, ...]:
+    """Scratch arrays of ``run_case``: ``(x_try, outputs, pending V_m, V_p, brake)`` (in Python)."""
     queue = max(delay, 1)
-    return (
-        np.zeros(n_states),
-        np.zeros((3, max(n_states, 4))),
-        np.zeros(4),
-        np.zeros(queue),
-        np.zeros(queue),
-        np.ones(queue, dtype=np.bool_),
-    )
+    return (np.zeros(n_states), np.zeros(4), np.zeros(queue), np.zeros(queue), np.ones(queue, dtype=np.bool_))
+
+
+@njit(cache=True, nogil=True)
+def _work_buffers(n_states, delay):
+    """``work_buffers`` inside the batch kernel (same types)."""
+    queue = max(delay, 1)
+    return (np.zeros(n_states), np.zeros(4), np.zeros(queue), np.zeros(queue), np.ones(queue, dtype=np.bool_))
 
 
 @njit(**HOT)
-def run_case(plant, ctrl, state, schedule, x, n_samples, delay, metric_q, blas, record, out, buffers):
+def run_case(plant, ctrl, state, schedule, x, n_samples, delay, metric_q, record, out, buffers):
     """One run of ``simulate`` with ideal sensors; ``x`` and the ``state`` arrays are updated in place.
 
-    ``plant = (phis, gams, c_out, d_vp, coupling, plant_f)`` (propagators ``[SLIP, LOCKED]``
-    by dyadic level), ``ctrl = (sos, ctrl_f, ctrl_i)``, ``state = (sos_state, window,
+    ``plant = (phis_t, gams, c_out, d_vp, coupling, plant_f)`` (propagators ``[SLIP, LOCKED]``
+    by dyadic level, ``Phi`` transposed), ``ctrl = (sos, ctrl_f, ctrl_i)``, ``state = (sos_state, window,
     state_f, state_i)``, ``schedule = (sp_t, sp_v)`` sorted set-points, ``out =
     (series_f, series_i, metrics)``: with ``record`` the signals go to ``series_f[R_*, k]``
     and ``series_i[R_*, k]``; the ``run_metrics`` fields always go to ``metrics[M_*]``.
     ``buffers`` from ``work_buffers(n, delay)``.
     """
-    phis, gams, c_out, d_vp, coupling, plant_f = plant
+    phis_t, gams, c_out, d_vp, coupling, plant_f = plant
     sos, ctrl_f, ctrl_i = ctrl
     sos_state, window, state_f, state_i = state
     sp_t, sp_v = schedule
@@ -500,7 +455,7 @@ def run_case(plant, ctrl, state, schedule, x, n_samples, delay, metric_q, blas, 
     ts = ctrl_f[C_TS]
     window_rad = plant_f[P_WINDOW]
     frictionless = plant_f[P_FC] == 0.0 and plant_f[P_FS] == 0.0
-    x_try, work, outputs, pending_vm, pending_vp, pending_brake = buffers
+    x_try, outputs, pending_vm, pending_vp, pending_brake = buffers
     for i in range(pending_vm.shape[0]):  # the rig sees zero voltages and the brake until the first command
         pending_vm[i] = 0.0
         pending_vp[i] = 0.0
@@ -534,19 +489,18 @@ def run_case(plant, ctrl, state, schedule, x, n_samples, delay, metric_q, blas, 
             set_reference(state_f, state_i, aim)
             next_sp += 1
         # outputs C x + D[:, 1] V_p (theta_m, Gamma_coup, theta_t, v_tip)
-        if blas:
-            _gemv(c_out, x, outputs)
-        else:
-            acc0 = 0.0
-            acc1 = 0.0
-            acc2 = 0.0
-            acc3 = 0.0
-            for j in range(n):
-                acc0 += c_out[0, j] * x[j]
-                acc1 += c_out[1, j] * x[j]
-                acc2 += c_out[2, j] * x[j]
-                acc3 += c_out[3, j] * x[j]
-            outputs[0], outputs[1], outputs[2], outputs[3] = acc0, acc1, acc2, acc3
+        x0 = x[0]
+        acc0 = c_out[0, 0] * x0
+        acc1 = c_out[1, 0] * x0
+        acc2 = c_out[2, 0] * x0
+        acc3 = c_out[3, 0] * x0
+        for j in range(1, n):
+            xj = x[j]
+            acc0 += c_out[0, j] * xj
+            acc1 += c_out[1, j] * xj
+            acc2 += c_out[2, j] * xj
+            acc3 += c_out[3, j] * xj
+        outputs[0], outputs[1], outputs[2], outputs[3] = acc0, acc1, acc2, acc3
         theta_m = outputs[0] + d_vp[0] * vp_applied
         gamma_coup = outputs[1] + d_vp[1] * vp_applied
         theta_t = outputs[2] + d_vp[2] * vp_applied
@@ -592,15 +546,13 @@ def run_case(plant, ctrl, state, schedule, x, n_samples, delay, metric_q, blas, 
             vm_applied, vp_applied, brake_applied = pending_vm[slot], pending_vp[slot], pending_brake[slot]
             pending_vm[slot], pending_vp[slot], pending_brake[slot] = V_m, V_p, brake
         regime = advance(
-            phis,
+            phis_t,
             gams,
             plant_f,
             coupling,
             frictionless,
             x,
             x_try,
-            work,
-            blas,
             regime,
             vm_applied,
             vp_applied,
@@ -629,7 +581,7 @@ def run_case(plant, ctrl, state, schedule, x, n_samples, delay, metric_q, blas, 
 
 
 @njit(cache=True, nogil=True)
-def _batch_case(case, row, batch, levels, metric_q, blas, record, out):
+def _batch_case(case, row, batch, levels, metric_q, record, out):
     """Case ``case`` of a padded batch (``flexlink.sim.flatten.FlatBatch``) into row ``row`` of ``out``."""
     plants, controllers, references, cases = batch
     n_modes, a_mats, b_mats, c_outs, d_vps, couplings, plant_fs = plants
@@ -642,24 +594,24 @@ def _batch_case(case, row, batch, levels, metric_q, blas, record, out):
     r = ref_idx[case]
     m = n_modes[p]
     n = 2 + 2 * m
-    phis = np.empty((2, levels + 1, n, n))
+    phis_t = np.empty((2, levels + 1, n, n))
     gams = np.empty((2, levels + 1, n, b_mats.shape[3]))
     for regime_set in (SLIP, LOCKED):
         a = a_mats[p, regime_set, :n, :n].copy()
         b = b_mats[p, regime_set, :n, :].copy()
-        dyadic_propagators(a, b, ctrl_fs[c, C_TS], phis[regime_set], gams[regime_set])
-    plant = (phis, gams, c_outs[p, :, :n].copy(), d_vps[p].copy(), couplings[p, :m].copy(), plant_fs[p].copy())
+        dyadic_propagators(a, b, ctrl_fs[c, C_TS], phis_t[regime_set], gams[regime_set])
+    plant = (phis_t, gams, c_outs[p, :, :n].copy(), d_vps[p].copy(), couplings[p, :m].copy(), plant_fs[p].copy())
     ctrl = (sos_all[c].copy(), ctrl_fs[c].copy(), ctrl_is[c].copy())
     state = (sos_states[c].copy(), windows[c].copy(), state_fs[c].copy(), state_is[c].copy())
     schedule = (sp_ts[r, : n_sps[r]].copy(), sp_vs[r, : n_sps[r]].copy())
     row_out = (series_f[row] if record else series_f[0], series_i[row] if record else series_i[0], metrics[row])
-    buffers = work_buffers(n, delays[case])
+    buffers = _work_buffers(n, delays[case])
     x = np.zeros(n)
-    run_case(plant, ctrl, state, schedule, x, n_samples[case], delays[case], metric_q, blas, record, row_out, buffers)
+    run_case(plant, ctrl, state, schedule, x, n_samples[case], delays[case], metric_q, record, row_out, buffers)
 
 
 @njit(cache=True, nogil=True)
-def run_cases(lo, hi, offset, batch, levels, metric_q, blas, record, out):
+def run_cases(lo, hi, offset, batch, levels, metric_q, record, out):
     """Cases ``lo..hi-1`` one after the other into rows ``case - offset`` (threads run disjoint ranges)."""
     for case in range(lo, hi):
-        _batch_case(case, case - offset, batch, levels, metric_q, blas, record, out)
+        _batch_case(case, case - offset, batch, levels, metric_q, record, out)

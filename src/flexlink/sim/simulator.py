@@ -1,7 +1,15 @@
-"""The sampled-data loop: the rig between samples, the controller at each sample."""
+"""The sampled-data loop: the rig between samples, the controller at each sample.
+
+``simulate`` runs the compiled kernel (``flexlink.sim.batch.simulate_compiled``) when it
+supports the arguments, and this module's pure-Python loop (``simulate_reference``)
+otherwise or on request (``engine="reference"``); both give the same series to the
+last bit. The reference is the readable definition that the kernel repeats.
+"""
 
 from __future__ import annotations
 
+import importlib.util
+import logging
 import math
 from collections import deque
 from collections.abc import Sequence
@@ -12,10 +20,15 @@ import numpy as np
 
 from flexlink.control.controller import Measurement, TwoStageController
 from flexlink.model.plant import FlexibleLinkPlant
+from flexlink.sim.propagators import row_sums
 from flexlink.sim.result import SimulationResult
 from flexlink.sim.stepper import STUCK, HybridStepper
 
 SetPoints = float | Sequence[tuple[float, float]]
+ENGINES = ("compiled", "reference")
+
+_log = logging.getLogger("flexlink.sim")
+_noticed: set[str] = set()
 
 
 class SensorModel(Protocol):
@@ -63,7 +76,7 @@ class RunSetup:
     """Checked arguments of one run, shared by ``simulate`` and the compiled kernel."""
 
     setpoints: list[tuple[float, float]]
-    stepper: HybridStepper
+    stepper: HybridStepper | None  # None only with build_stepper=False
     n_samples: int
     x: np.ndarray
 
@@ -76,14 +89,15 @@ def prepare_run(
     x0: np.ndarray | None,
     stepper: HybridStepper | None,
     command_delay_samples: int,
+    build_stepper: bool = True,
 ) -> RunSetup:
-    """Check ``simulate``'s arguments; errors name the argument."""
+    """Check ``simulate``'s arguments; errors name the argument. ``build_stepper``: make one if none is given."""
     if not (math.isfinite(duration_s) and duration_s > 0):
         raise ValueError(f"duration_s must be a positive number of seconds, got {duration_s!r}")
     setpoints = normalise_setpoints(reference)
     ts = controller.sample_time_s
     if stepper is None:
-        stepper = HybridStepper(plant, ts)
+        stepper = HybridStepper(plant, ts) if build_stepper else None
     elif stepper.sample_time_s != ts or stepper.plant is not plant:
         raise ValueError("stepper was built for another plant or sample time")
     x = np.zeros(plant.n_states) if x0 is None else np.array(x0, dtype=float)
@@ -92,6 +106,27 @@ def prepare_run(
     if int(command_delay_samples) != command_delay_samples or command_delay_samples < 0:
         raise ValueError(f"command_delay_samples must be an integer >= 0, got {command_delay_samples!r}")
     return RunSetup(setpoints, stepper, round(duration_s / ts) + 1, x)
+
+
+def kernel_unsupported(controller: object, stepper: object, sensors: object) -> str | None:
+    """Why the compiled kernel cannot run these arguments, or ``None`` if it can."""
+    if sensors is not None and type(sensors) is not IdealSensors:
+        return f"the sensor model {type(sensors).__name__} is not compiled (only ideal sensors are)"
+    if type(controller) is not TwoStageController:
+        return f"the controller {type(controller).__name__} is not compiled (only TwoStageController is)"
+    if stepper is not None and type(stepper) is not HybridStepper:
+        return f"the stepper {type(stepper).__name__} is not compiled (only HybridStepper is)"
+    if importlib.util.find_spec("numba") is None:
+        return "numba is not installed"
+    return None
+
+
+def _notice_fallback(reason: str) -> None:
+    """One line per reason and process (logging's last-resort handler prints it to stderr)."""
+    if reason in _noticed:
+        return
+    _noticed.add(reason)
+    _log.warning("flexlink.simulate: %s; running the pure-Python reference path", reason)
 
 
 def simulate(
@@ -103,8 +138,43 @@ def simulate(
     stepper: HybridStepper | None = None,
     sensors: SensorModel | None = None,
     command_delay_samples: int = 0,
+    *,
+    engine: str = "compiled",
 ) -> SimulationResult:
-    """Run ``controller`` against ``plant`` for ``duration_s``.
+    """Run ``controller`` against ``plant`` for ``duration_s``; the controller keeps its final state.
+
+    ``engine="compiled"`` (default) runs the numba kernel, ``"reference"`` the
+    pure-Python loop; the series are identical. Arguments the kernel does not support
+    (a sensor model other than ``IdealSensors``, a controller other than
+    ``TwoStageController``, no numba) run the reference, with a one-line notice (a
+    ``logging`` warning of ``flexlink.sim``, once per reason and process).
+    See ``simulate_reference`` for what is simulated.
+    """
+    if engine not in ENGINES:
+        raise ValueError(f"engine must be one of {ENGINES}, got {engine!r}")
+    if engine == "compiled":
+        reason = kernel_unsupported(controller, stepper, sensors)
+        if reason is None:
+            from flexlink.sim.batch import simulate_compiled
+
+            return simulate_compiled(
+                plant, controller, reference, duration_s, x0, stepper, sensors, command_delay_samples
+            )
+        _notice_fallback(reason)
+    return simulate_reference(plant, controller, reference, duration_s, x0, stepper, sensors, command_delay_samples)
+
+
+def simulate_reference(
+    plant: FlexibleLinkPlant,
+    controller: TwoStageController,
+    reference: SetPoints,
+    duration_s: float,
+    x0: np.ndarray | None = None,
+    stepper: HybridStepper | None = None,
+    sensors: SensorModel | None = None,
+    command_delay_samples: int = 0,
+) -> SimulationResult:
+    """Run ``controller`` against ``plant`` for ``duration_s`` in pure Python (the definition).
 
     Sensors are sampled at ``t_k = k Ts``; the command computed from them is held over
     ``[t_k, t_k+1)`` (zero-order hold, no computation delay). The strain reading sees
@@ -137,7 +207,7 @@ def simulate(
             aim = setpoints[next_sp][1]
             controller.set_reference(aim)
             next_sp += 1
-        theta_m, gamma_coup, theta_t, v_tip = c_out @ x + d_out[:, 1] * V_p_applied
+        theta_m, gamma_coup, theta_t, v_tip = row_sums(c_out, x) + d_out[:, 1] * V_p_applied
         meas = sensors.measure(k, theta_m, gamma_coup, theta_t, v_tip, aim)
         cmd = controller.step(meas)
         rec["theta_m"][k], rec["theta_t"][k], rec["gamma_coup"][k], rec["v_tip"][k] = (

@@ -8,9 +8,11 @@ the state is advanced with matrix exponentials, so the linear part is exact.
 Regime changes (slip -> stick when ``omega_m`` reaches zero, stick -> slip when the
 drive torque ``n K_m V_m - Gamma_coup`` leaves the static band) are located by a
 binary search on a dyadic grid of the sample: the propagators ``Phi(Ts / 2^k)``,
-``k = 0..levels`` are precomputed, and an event is bracketed to ``Ts / 2^levels``
-(about 1 ns at 1 ms). With zero friction no event is ever searched and each sample
-is one exact ZOH step, identical to the linear discretisation.
+``k = 0..levels`` are precomputed (``flexlink.sim.propagators``, cached per plant), and
+an event is bracketed to ``Ts / 2^levels`` (about 1 ns at 1 ms). With zero friction no
+event is ever searched and each sample is one exact ZOH step, identical to the linear
+discretisation. Products are summed row by row from left to right (``row_sums``), the
+order the compiled kernel repeats.
 """
 
 from __future__ import annotations
@@ -18,26 +20,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import expm
 
 from flexlink.model.plant import FlexibleLinkPlant
+from flexlink.sim.propagators import dyadic_propagators, plant_propagators, row_sums
 
 STUCK = 0
 
-
-def dyadic_propagators(a: np.ndarray, b: np.ndarray, dt: float, levels: int) -> tuple[np.ndarray, np.ndarray]:
-    """ZOH propagators ``(Phi_k, Gamma_k)`` over ``dt / 2^k`` for ``k = 0..levels``."""
-    n, m = b.shape
-    aug = np.zeros((n + m, n + m))
-    aug[:n, :n] = a
-    aug[:n, n:] = b
-    phis = np.empty((levels + 1, n, n))
-    gams = np.empty((levels + 1, n, m))
-    for k in range(levels + 1):
-        e = expm(aug * (dt / 2**k))
-        phis[k] = e[:n, :n]
-        gams[k] = e[:n, n:]
-    return phis, gams
+__all__ = ["STUCK", "HybridStepper", "dyadic_propagators"]
 
 
 @dataclass(frozen=True)
@@ -51,11 +40,12 @@ class HybridStepper:
     def __post_init__(self) -> None:
         if not self.sample_time_s > 0:
             raise ValueError(f"sample_time_s must be positive, got {self.sample_time_s!r}")
-        slip = dyadic_propagators(*self.plant.matrices(locked=False), self.sample_time_s, self.levels)
-        locked = dyadic_propagators(*self.plant.matrices(locked=True), self.sample_time_s, self.levels)
+        slip, locked = plant_propagators(
+            self.plant.matrices(locked=False), self.plant.matrices(locked=True), self.sample_time_s, self.levels
+        )
         object.__setattr__(self, "_slip", slip)
         object.__setattr__(self, "_locked", locked)
-        object.__setattr__(self, "_coupling", np.asarray(self.plant.link.coupling_N_m))
+        object.__setattr__(self, "_coupling", np.asarray(self.plant.link.coupling_N_m, dtype=float))
 
     @property
     def propagators(self) -> tuple[tuple[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]:
@@ -68,7 +58,7 @@ class HybridStepper:
 
     def drive_torque(self, x: np.ndarray, V_m: float, V_p: float = 0.0) -> float:
         """``n K_m V_m - Gamma_hub`` [N m]: what friction must hold while stuck."""
-        hub = float(self._coupling @ x[2::2]) + self.plant.link.hub_pea_N_m_per_V * V_p
+        hub = float(row_sums(self._coupling, x[2::2])) + self.plant.link.hub_pea_N_m_per_V * V_p
         return self.plant.motor.nKm_N_m_per_V * V_m - hub
 
     def advance(self, x: np.ndarray, regime: int, V_m: float, V_p: float, braked: bool) -> tuple[np.ndarray, int]:
@@ -84,10 +74,10 @@ class HybridStepper:
             x = x.copy()
             x[1] = 0.0
             phi, gam = self._locked
-            return phi[0] @ x + gam[0] @ np.array([V_m, V_p, 0.0]), STUCK
+            return row_sums(phi[0], x) + row_sums(gam[0], np.array([V_m, V_p, 0.0])), STUCK
         if self.frictionless:
             phi, gam = self._slip
-            return phi[0] @ x + gam[0] @ np.array([V_m, V_p, 0.0]), 1 if x[1] >= 0 else -1
+            return row_sums(phi[0], x) + row_sums(gam[0], np.array([V_m, V_p, 0.0])), 1 if x[1] >= 0 else -1
         if regime == STUCK or x[1] == 0.0:
             regime = self._leave_rest(x, V_m, V_p)
             if regime == STUCK and x[1] != 0.0:
@@ -112,7 +102,7 @@ class HybridStepper:
             k = self.levels - size.bit_length() + 1
             phi, gam = self._locked if regime == STUCK else self._slip
             u = np.array([V_m, V_p, regime * fc])
-            x_try = phi[k] @ x + gam[k] @ u
+            x_try = row_sums(phi[k], x) + row_sums(gam[k], u)
             if regime == STUCK:
                 event = abs(self.drive_torque(x_try, V_m, V_p)) > fs
             else:
