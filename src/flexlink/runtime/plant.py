@@ -13,6 +13,7 @@ import numpy as np
 
 from flexlink.control.controller import Measurement
 from flexlink.model.plant import FlexibleLinkPlant
+from flexlink.sim.propagators import row_sums
 from flexlink.sim.simulator import IdealSensors, SensorModel
 from flexlink.sim.stepper import STUCK, HybridStepper
 
@@ -48,7 +49,7 @@ class RigPlant:
 
     def outputs(self) -> tuple[float, float, float, float]:
         """True ``(theta_m, gamma_coup, theta_t, v_tip)`` now."""
-        y = self._c_out @ self.x + self._d_out[:, 1] * self.V_p_applied
+        y = row_sums(self._c_out, self.x) + self._d_out[:, 1] * self.V_p_applied
         return float(y[0]), float(y[1]), float(y[2]), float(y[3])
 
     def measure(self) -> Measurement:
