@@ -151,3 +151,33 @@ def test_the_compile_notice_is_silent_when_the_kernel_is_there():
     assert jit_cache.is_cached("run_case")
     message = jit_cache.compile_message("run_case")
     assert message.startswith("compiling the simulation kernel, once per install, about ") and "\n" not in message
+
+
+def _plants_for_matrices():
+    from flexlink.model.truth import truth_rig
+
+    base = paper_platform()
+    pea = replace(base, link=replace(base.link, hub_pea_N_m_per_V=0.004, strain_pea_N_m_per_V=0.002))
+    return [base, pea, truth_rig(n_modes=8).plant, truth_rig(n_modes=2).plant]
+
+
+def test_batch_kernel_builds_the_plant_matrices_of_the_model():
+    """What a batch packs per plant is numbers; the kernel's matrices equal FlexibleLinkPlant's bit for bit."""
+    from flexlink.sim import kernel as K
+
+    plants = _plants_for_matrices()
+    n_modes, model, modal, plant_f = flatten.plant_parameters(plants)
+    for i, plant in enumerate(plants):
+        m = int(n_modes[i])
+        n = 2 + 2 * m
+        for locked in (False, True):
+            a, b = np.zeros((n, n)), np.zeros((n, 3))
+            K.plant_matrices(model[i], np.ascontiguousarray(modal[i, :, :m]), plant_f[i], m, locked, a, b)
+            a_ref, b_ref = plant.matrices(locked)
+            np.testing.assert_array_equal(a, a_ref, strict=True)
+            np.testing.assert_array_equal(b, b_ref, strict=True)
+        c, d = np.zeros((4, n)), np.zeros(4)
+        K.output_matrices(model[i], np.ascontiguousarray(modal[i, :, :m]), plant_f[i], m, c, d)
+        c_ref, d_ref = plant.output_matrices()
+        np.testing.assert_array_equal(c, c_ref, strict=True)
+        np.testing.assert_array_equal(d, d_ref[:, 1], strict=True)

@@ -265,7 +265,6 @@ def flatten_batch(
     plant_objs, plant_idx = _distinct(plant_list)
     ctrl_objs, ctrl_idx = _distinct(ctrls)
     ref_objs, ref_idx = _distinct(ref_list)
-    flat_plants = [flatten.flat_plant(p) for p in plant_objs]
     flat_ctrls = [flatten.flat_controller(c) for c in ctrl_objs]
     flat_refs = []
     for i, r in enumerate(ref_objs):
@@ -275,7 +274,7 @@ def flatten_batch(
             raise ValueError(f"references[{i}]: {exc}") from exc
     samples_per_ctrl = np.array([round(duration_s / c.sample_time_s) + 1 for c in ctrl_objs], dtype=np.int64)
     return flatten.flat_batch(
-        flat_plants, flat_ctrls, flat_refs, plant_idx, ctrl_idx, ref_idx, delays, samples_per_ctrl[ctrl_idx]
+        plant_objs, flat_ctrls, flat_refs, plant_idx, ctrl_idx, ref_idx, delays, samples_per_ctrl[ctrl_idx]
     )
 
 

@@ -32,22 +32,6 @@ COMPENSATED_SUM = sys.version_info >= (3, 12)
 
 
 @dataclass(frozen=True)
-class FlatPlant:
-    """Continuous matrices (``[slip, locked]``) and scalars of one plant."""
-
-    a: np.ndarray  # (2, n, n)
-    b: np.ndarray  # (2, n, 3)
-    c_out: np.ndarray  # (4, n): theta_m, Gamma_coup, theta_t, v_tip
-    d_vp: np.ndarray  # (4,): the V_p column of D
-    coupling: np.ndarray  # (n_modes,)
-    plant_f: np.ndarray  # (P_SIZE,)
-
-    @property
-    def n_modes(self) -> int:
-        return int(self.coupling.shape[0])
-
-
-@dataclass(frozen=True)
 class FlatController:
     """Discrete blocks, supervisor settings and the current state of one controller."""
 
@@ -58,21 +42,6 @@ class FlatController:
     window: np.ndarray  # (N,)
     state_f: np.ndarray  # (1,)
     state_i: np.ndarray  # (S_SIZE,)
-
-
-def flat_plant(plant: FlexibleLinkPlant, window_rad: float | None = None) -> FlatPlant:
-    """``plant`` as arrays; ``window_rad`` overrides the vibrometer window of ``plant``."""
-    slip = plant.matrices(locked=False)
-    locked = plant.matrices(locked=True)
-    c_out, d_out = plant.output_matrices()
-    return FlatPlant(
-        a=np.ascontiguousarray(np.stack([slip[0], locked[0]])),
-        b=np.ascontiguousarray(np.stack([slip[1], locked[1]])),
-        c_out=np.ascontiguousarray(c_out),
-        d_vp=np.ascontiguousarray(d_out[:, 1]),
-        coupling=np.array(plant.link.coupling_N_m, dtype=float),
-        plant_f=_plant_scalars(plant, window_rad),
-    )
 
 
 def _plant_scalars(plant: FlexibleLinkPlant, window_rad: float | None) -> np.ndarray:
@@ -235,11 +204,61 @@ def _stack(arrays: Sequence[np.ndarray], shape: tuple[int, ...], dtype: type = f
     return out
 
 
+MODAL_FIELDS = ("omega_rad_s", "zeta", "gamma", "coupling_N_m", "pea_gain_per_V", "phi_tip_m")
+"""Per-mode parameters of ``ModalLink`` in the order of ``kernel.L_*``."""
+
+
+def plant_parameters(plants: Sequence[FlexibleLinkPlant]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The parameters that ``kernel.plant_matrices`` builds each plant's matrices from, stacked.
+
+    ``(n_modes (P,), model (P, MODEL_SIZE), modal (P, 6, m_max) zero-padded, plant_f (P, P_SIZE))``:
+    gathering numbers is all a batch does per plant in Python.
+    """
+    n_modes = np.array([p.link.n_modes for p in plants], dtype=np.int64)
+    m_max = int(n_modes.max())
+    model = np.array(
+        [
+            (
+                p.motor.drive_gain_rad_s2_per_V,
+                p.motor.viscous_per_s,
+                p.motor.J0_kg_m2,
+                p.link.strain_pea_N_m_per_V,
+                p.link.length_m,
+            )
+            for p in plants
+        ],
+        dtype=float,
+    ).reshape(len(plants), K.MODEL_SIZE)
+    if np.all(n_modes == m_max):
+        modal = np.stack([np.array([getattr(p.link, f) for p in plants], dtype=float) for f in MODAL_FIELDS], axis=1)
+    else:
+        modal = np.zeros((len(plants), len(MODAL_FIELDS), m_max))
+        for i, p in enumerate(plants):
+            for j, f in enumerate(MODAL_FIELDS):
+                modal[i, j, : n_modes[i]] = getattr(p.link, f)
+    plant_f = np.array(
+        [
+            (
+                p.motor.nKm_N_m_per_V,
+                p.motor.coulomb_friction_N_m,
+                p.motor.breakaway_N_m,
+                p.motor.V_m_max,
+                p.V_p_max,
+                p.vibrometer_window_rad,
+                p.link.hub_pea_N_m_per_V,
+            )
+            for p in plants
+        ],
+        dtype=float,
+    ).reshape(len(plants), K.P_SIZE)
+    return n_modes, model, np.ascontiguousarray(modal), plant_f
+
+
 @dataclass(frozen=True)
 class FlatBatch:
     """The tuples that ``kernel.run_cases`` takes; one row per distinct plant/controller/schedule."""
 
-    plants: tuple[np.ndarray, ...]  # n_modes, a, b, c_out, d_vp, coupling, plant_f
+    plants: tuple[np.ndarray, ...]  # n_modes, model, modal, plant_f (plant_parameters)
     controllers: tuple[np.ndarray, ...]  # sos, ctrl_f, ctrl_i, sos_state, window, state_f, state_i
     references: tuple[np.ndarray, ...]  # sp_t, sp_v, n_sp
     cases: tuple[np.ndarray, ...]  # plant_idx, ctrl_idx, ref_idx, delay, n_samples
@@ -254,7 +273,7 @@ class FlatBatch:
 
 
 def flat_batch(
-    plants: Sequence[FlatPlant],
+    plants: Sequence[FlexibleLinkPlant],
     controllers: Sequence[FlatController],
     references: Sequence[tuple[np.ndarray, np.ndarray]],
     plant_idx: np.ndarray,
@@ -264,17 +283,7 @@ def flat_batch(
     n_samples: np.ndarray,
 ) -> FlatBatch:
     """Stack distinct items (padded) and the per-case indices into a ``FlatBatch``."""
-    m_max = max(p.n_modes for p in plants)
-    n_max = 2 + 2 * m_max
-    plant_t = (
-        np.array([p.n_modes for p in plants], dtype=np.int64),
-        _stack([p.a for p in plants], (2, n_max, n_max)),
-        _stack([p.b for p in plants], (2, n_max, 3)),
-        _stack([p.c_out for p in plants], (4, n_max)),
-        np.stack([p.d_vp for p in plants]),
-        _stack([p.coupling for p in plants], (m_max,)),
-        np.stack([p.plant_f for p in plants]),
-    )
+    plant_t = plant_parameters(plants)
     rows = max(c.sos.shape[0] for c in controllers)
     w_max = max(c.window.shape[0] for c in controllers)
     ctrl_t = (

@@ -44,6 +44,11 @@ SLIP, LOCKED = 0, 1
 # plant_f: plant scalars
 P_NKM, P_FC, P_FS, P_VM_MAX, P_VP_MAX, P_WINDOW, P_HUB_PEA = 0, 1, 2, 3, 4, 5, 6
 P_SIZE = 7
+# model: what plant_matrices needs besides plant_f (FlexibleLinkPlant.matrices / output_matrices)
+MP_DRIVE_GAIN, MP_VISCOUS, MP_J0, MP_STRAIN_PEA, MP_LENGTH = 0, 1, 2, 3, 4
+MODEL_SIZE = 5
+# modal: per-mode rows (flatten.MODAL_FIELDS)
+L_OMEGA, L_ZETA, L_GAMMA, L_COUPLING, L_PEA, L_PHI_TIP = 0, 1, 2, 3, 4, 5
 # ctrl_f: controller scalars (C_MU_N is mu * N as the supervisor computes it)
 C_DECOUPLING, C_KP, C_VM_MAX, C_VP_MAX, C_MU_N, C_POS_TOL, C_DONE_V, C_TS = 0, 1, 2, 3, 4, 5, 6, 7
 C_SIZE = 8
@@ -581,10 +586,59 @@ def run_case(plant, ctrl, state, schedule, x, n_samples, delay, metric_q, record
 
 
 @njit(cache=True, nogil=True)
+def plant_matrices(model, modal, plant_f, m, locked, a, b):
+    """``FlexibleLinkPlant.matrices(locked)`` into zeroed ``a`` (n, n) and ``b`` (n, 3), operation for operation."""
+    n = 2 + 2 * m
+    j0 = model[MP_J0]
+    r = np.zeros(n)
+    s = np.zeros(3)
+    if not locked:
+        r[1] = -model[MP_VISCOUS]
+        for i in range(m):
+            r[2 + 2 * i] = -modal[L_COUPLING, i] / j0
+        s[0] = model[MP_DRIVE_GAIN]
+        s[1] = -plant_f[P_HUB_PEA] / j0
+        s[2] = -1.0 / j0
+        a[0, 1] = 1.0
+        for j in range(n):
+            a[1, j] = r[j]
+        for j in range(3):
+            b[1, j] = s[j]
+    for i in range(m):
+        q = 2 + 2 * i
+        dq = q + 1
+        w = modal[L_OMEGA, i]
+        g = modal[L_GAMMA, i]
+        a[q, dq] = 1.0
+        a[dq, q] -= w * w
+        a[dq, dq] -= 2.0 * modal[L_ZETA, i] * w
+        for j in range(n):
+            a[dq, j] -= g * r[j]
+        for j in range(3):
+            b[dq, j] -= g * s[j]
+        b[dq, 1] += modal[L_PEA, i]
+
+
+@njit(cache=True, nogil=True)
+def output_matrices(model, modal, plant_f, m, c_out, d_vp):
+    """``FlexibleLinkPlant.output_matrices``: ``c_out`` (4, n) zeroed, ``d_vp`` the V_p column of D."""
+    c_out[0, 0] = 1.0
+    c_out[2, 0] = 1.0
+    for i in range(m):
+        c_out[1, 2 + 2 * i] = modal[L_COUPLING, i]
+        c_out[2, 2 + 2 * i] = modal[L_PHI_TIP, i] / model[MP_LENGTH]
+        c_out[3, 3 + 2 * i] = modal[L_PHI_TIP, i]
+    d_vp[0] = 0.0
+    d_vp[1] = plant_f[P_HUB_PEA] + model[MP_STRAIN_PEA]
+    d_vp[2] = 0.0
+    d_vp[3] = 0.0
+
+
+@njit(cache=True, nogil=True)
 def _batch_case(case, row, batch, levels, metric_q, record, out):
     """Case ``case`` of a padded batch (``flexlink.sim.flatten.FlatBatch``) into row ``row`` of ``out``."""
     plants, controllers, references, cases = batch
-    n_modes, a_mats, b_mats, c_outs, d_vps, couplings, plant_fs = plants
+    n_modes, models, modals, plant_fs = plants
     sos_all, ctrl_fs, ctrl_is, sos_states, windows, state_fs, state_is = controllers
     sp_ts, sp_vs, n_sps = references
     plant_idx, ctrl_idx, ref_idx, delays, n_samples = cases
@@ -595,12 +649,17 @@ def _batch_case(case, row, batch, levels, metric_q, record, out):
     m = n_modes[p]
     n = 2 + 2 * m
     phis_t = np.empty((2, levels + 1, n, n))
-    gams = np.empty((2, levels + 1, n, b_mats.shape[3]))
+    gams = np.empty((2, levels + 1, n, 3))
+    modal = modals[p, :, :m].copy()
     for regime_set in (SLIP, LOCKED):
-        a = a_mats[p, regime_set, :n, :n].copy()
-        b = b_mats[p, regime_set, :n, :].copy()
+        a = np.zeros((n, n))
+        b = np.zeros((n, 3))
+        plant_matrices(models[p], modal, plant_fs[p], m, regime_set == LOCKED, a, b)
         dyadic_propagators(a, b, ctrl_fs[c, C_TS], phis_t[regime_set], gams[regime_set])
-    plant = (phis_t, gams, c_outs[p, :, :n].copy(), d_vps[p].copy(), couplings[p, :m].copy(), plant_fs[p].copy())
+    c_out = np.zeros((4, n))
+    d_vp = np.zeros(4)
+    output_matrices(models[p], modal, plant_fs[p], m, c_out, d_vp)
+    plant = (phis_t, gams, c_out, d_vp, modal[L_COUPLING].copy(), plant_fs[p].copy())
     ctrl = (sos_all[c].copy(), ctrl_fs[c].copy(), ctrl_is[c].copy())
     state = (sos_states[c].copy(), windows[c].copy(), state_fs[c].copy(), state_is[c].copy())
     schedule = (sp_ts[r, : n_sps[r]].copy(), sp_vs[r, : n_sps[r]].copy())
