@@ -102,11 +102,11 @@ def _c_array(name: str, values: np.ndarray) -> str:
     return f"static const double {name}{dims} = {body(values)};\n"
 
 
-def c_source(repeats: int) -> str:
-    """``c_loop.c`` with the paper maneuver's numbers filled in."""
-    plant = paper_platform()
-    controller = paper_controller()
-    case = compile_case(plant, controller, STEP_RAD, DURATION_S)
+def c_source(repeats: int, plant=None, controller=None, duration_s: float = DURATION_S) -> str:
+    """``c_loop.c`` with the numbers of one maneuver filled in (default: the paper's, 0.5 rad, 10 s)."""
+    plant = paper_platform() if plant is None else plant
+    controller = paper_controller() if controller is None else controller
+    case = compile_case(plant, controller, STEP_RAD, duration_s)
     phis_t, gams, c_out, d_vp, coupling, plant_f = case.plant
     phis = np.ascontiguousarray(phis_t.transpose(0, 1, 3, 2))  # the kernel keeps Phi transposed; C uses rows
     sos, ctrl_f, ctrl_i = case.ctrl
@@ -164,14 +164,15 @@ def c_source(repeats: int) -> str:
     return template.replace("/*@CONSTANTS@*/", "".join(lines))
 
 
-def bench_c(repeats: int) -> dict:
+def bench_c(repeats: int, plant=None, controller=None, duration_s: float = DURATION_S) -> dict:
+    """The plain C loop of one maneuver, compiled now and timed ``repeats`` times (median, min)."""
     cc = shutil.which("cc")
     if cc is None:
         return {"error": "no C compiler (cc) on PATH"}
     with tempfile.TemporaryDirectory(prefix="flexlink-bench-") as tmp:
         src = Path(tmp) / "loop.c"
         exe = Path(tmp) / "loop"
-        src.write_text(c_source(repeats))
+        src.write_text(c_source(repeats, plant, controller, duration_s))
         subprocess.run([cc, "-O2", "-o", str(exe), str(src), "-lm"], check=True)
         out = json.loads(subprocess.run([str(exe)], check=True, capture_output=True, text=True).stdout)
     out["compiler"] = subprocess.run([cc, "--version"], capture_output=True, text=True).stdout.splitlines()[0]

@@ -4,7 +4,7 @@
  * (line "@CONSTANTS@"), compiles this file with `cc -O2` and runs it. The loop is the
  * kernel's, operation for operation (same propagators, same sums left to right, no FMA
  * at -O2 on x86-64), so its results equal the kernel's plain-loop path bit for bit; main()
- * times REPEATS runs with clock_gettime and prints JSON.
+ * times REPEATS runs with clock_gettime (wall and this process's CPU time) and prints JSON.
  */
 #include <math.h>
 #include <stdio.h>
@@ -281,20 +281,25 @@ static int cmp(const void *a, const void *b) {
 }
 
 int main(void) {
-    static double times[REPEATS];
+    static double times[REPEATS], cpu[REPEATS];
     Metrics m;
     for (int r = 0; r < REPEATS; r++) {
-        struct timespec t0, t1;
+        struct timespec t0, t1, c0, c1;
         clock_gettime(CLOCK_MONOTONIC, &t0);
+        clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &c0);
         run(&m);
+        clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &c1);
         clock_gettime(CLOCK_MONOTONIC, &t1);
         times[r] = (t1.tv_sec - t0.tv_sec) + 1e-9 * (t1.tv_nsec - t0.tv_nsec);
+        cpu[r] = (c1.tv_sec - c0.tv_sec) + 1e-9 * (c1.tv_nsec - c0.tv_nsec);
     }
     qsort(times, REPEATS, sizeof times[0], cmp);
-    printf("{\"repeats\": %d, \"median_s\": %.9e, \"min_s\": %.9e, \"switch_time_s\": %.17g, "
+    qsort(cpu, REPEATS, sizeof cpu[0], cmp);
+    printf("{\"repeats\": %d, \"median_s\": %.9e, \"min_s\": %.9e, \"cpu_median_s\": %.9e, \"cpu_min_s\": %.9e, "
+           "\"switch_time_s\": %.17g, "
            "\"settling_time_s\": %.17g, \"residual_v_tip_m_s\": %.17g, \"final_error_rad\": %.17g, "
            "\"peak_V_m\": %.17g, \"peak_V_p\": %.17g, \"theta_t_sum\": %.17g}\n",
-           REPEATS, times[REPEATS / 2], times[0], m.switch_time_s, m.settling_time_s, m.residual, m.final_error,
+           REPEATS, times[REPEATS / 2], times[0], cpu[REPEATS / 2], cpu[0], m.switch_time_s, m.settling_time_s, m.residual, m.final_error,
            m.peak_V_m, m.peak_V_p, m.theta_t_sum);
     return 0;
 }

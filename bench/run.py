@@ -1,241 +1,104 @@
-"""flexlink performance benchmarks (issue 5): ``python bench/run.py [--json]``.
+"""flexlink performance benchmarks: ``python bench/run.py [--json] [--no-cold]``.
 
-One run measures, on this machine:
+One run measures, on this machine, next to a plain C loop of the same discrete system
+compiled with ``cc -O2`` in the same run (ratios are what compares across runs):
 
-1. one 10 s paper maneuver (0.5 rad step) with the compiled kernel (after warm-up,
-   median of repeats): the kernel call alone and ``simulate_compiled`` end to end;
+1. one 10 s paper maneuver (0.5 rad step): ``flexlink.simulate`` end to end on fresh
+   ``paper_platform()`` / ``paper_controller()`` objects (built before the clock
+   starts), the same with the set-up cache cleared before every call (a plant never
+   seen), the kernel call alone, and the pure-Python reference (``engine="reference"``);
 2. the same loop with python-control's ``input_output_response`` as a user would write
-   it (continuous nonlinear plant per sample, the Python controller between samples),
-   over a shorter horizon and scaled to 10 s;
-3. a plain C version of the same discrete loop, generated from the plant/controller
-   numbers, compiled with ``cc -O2`` and timed in C with ``clock_gettime``;
-4. 10,000 batch variants (payload and friction) on 2 workers, per backend;
-5. median and p99 latency of the pure-Python ``TwoStageController.step``;
-6. peak memory of a child process running the 10,000-case batch without series.
-
-Ratios are printed next to the times, and each target of the issue is checked.
+   it, over a shorter horizon and scaled to 10 s;
+3. 10,000 payload and friction variants on 2 workers, per backend, next to the kernel
+   alone per case and the C limit (C time x cases / workers);
+4. cost against the number of modes (4, 8, 12, 30) and the maneuver's duration;
+5. cold start: the first ``simulate`` (API and CLI), ``simulate_batch`` and ``sweep``
+   in new processes with an empty numba cache, then again with the cache they left;
+6. median and p99 latency of the pure-Python ``TwoStageController.step``;
+7. peak memory of a child process running the 10,000-case batch without series.
 """
 
 from __future__ import annotations
 
 import argparse
-import gc
 import json
 import os
 import platform
-import resource
 import statistics
-import subprocess
 import sys
 import time
-from dataclasses import replace
 from pathlib import Path
 
-import numpy as np
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from flexlink.control.controller import Measurement
+import numpy as np
+from baselines import DURATION_S, METRICS, STEP_RAD, bench_c, bench_python_control
+from batch_bench import bench_batch, bench_memory, memory_child
+from cold_start import bench_cold_start
+from scaling import bench_durations, bench_modes
+from step_latency import bench_step
+
+import flexlink
 from flexlink.control.paper import paper_controller
 from flexlink.model.platform import paper_platform
-from flexlink.sim.batch import compile_case, simulate_batch, simulate_compiled
+from flexlink.sim import flatten
+from flexlink.sim.batch import compile_case, simulate_batch
 from flexlink.sim.metrics import run_metrics
-from flexlink.sim.simulator import simulate
-from flexlink.sim.stepper import HybridStepper
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from baselines import DURATION_S, METRICS, STEP_RAD, bench_c, bench_python_control
-
-HERE = Path(__file__).resolve().parent
 
 
-def _stats(seconds: list[float]) -> dict[str, float]:
-    return {"median_s": statistics.median(seconds), "min_s": min(seconds), "repeats": len(seconds)}
+def _stats(times: list[tuple[float, float]]) -> dict[str, float]:
+    """Median and min of ``(wall, cpu)`` pairs [s]."""
+    wall, cpu = [t[0] for t in times], [t[1] for t in times]
+    return {
+        "median_s": statistics.median(wall),
+        "min_s": min(wall),
+        "cpu_median_s": statistics.median(cpu),
+        "cpu_min_s": min(cpu),
+        "repeats": len(times),
+    }
 
 
-# ----------------------------------------------------------------------------- 1. kernel
+def _clock() -> tuple[float, float]:
+    return time.perf_counter(), time.process_time()
 
 
-def bench_kernel(repeats: int) -> dict:
-    plant = paper_platform()
-    controller = paper_controller()
-    stepper = HybridStepper(plant, controller.sample_time_s)
-    case = compile_case(plant, controller, STEP_RAD, DURATION_S, stepper=stepper)
-    out: dict = {}
-    for name, exact in (("kernel_plain_loops", False), ("kernel_exact_blas", True)):
-        case.copy().run(exact=exact, record=False)  # warm-up (loads the cached machine code)
-        times = []
-        for _ in range(repeats):
-            run = case.copy()
-            t0 = time.perf_counter()
-            run.run(exact=exact, record=False)
-            times.append(time.perf_counter() - t0)
-        out[name] = _stats(times)
-    out["kernel_metrics"] = dict(zip(METRICS, map(float, case.copy().run(exact=False, record=False)[0]), strict=True))
+def _since(start: tuple[float, float]) -> tuple[float, float]:
+    wall, cpu = _clock()
+    return wall - start[0], cpu - start[1]
+
+
+def bench_single(repeats: int) -> dict:
+    """The 10 s paper maneuver: kernel alone, ``flexlink.simulate`` (warm and cold set-up), reference."""
+    plant, controller = paper_platform(), paper_controller()
+    case = compile_case(plant, controller, STEP_RAD, DURATION_S)
+    case.copy().run(record=False)  # warm-up (loads the cached machine code)
     times = []
     for _ in range(repeats):
-        controller.reset()
-        t0 = time.perf_counter()
-        simulate_compiled(plant, controller, STEP_RAD, DURATION_S, stepper=stepper, exact=False)
-        times.append(time.perf_counter() - t0)
-    out["simulate_compiled_end_to_end"] = _stats(times)
-    controller.reset()
-    t0 = time.perf_counter()
-    reference = simulate(plant, controller, STEP_RAD, DURATION_S, stepper=stepper)
-    out["reference_python_simulate_s"] = time.perf_counter() - t0
+        run = case.copy()
+        t0 = _clock()
+        run.run(record=False)
+        times.append(_since(t0))
+    out: dict = {"kernel_alone": _stats(times)}
+    out["kernel_metrics"] = dict(zip(METRICS, map(float, case.copy().run(record=False)[0]), strict=True))
+    fresh = [(paper_platform(), paper_controller()) for _ in range(repeats)]  # new objects, equal parameters
+    for name, clear in (("simulate_end_to_end", False), ("simulate_end_to_end_new_plant", True)):
+        times = []
+        for p, c in fresh:
+            c.reset()
+            if clear:
+                flatten.clear_setup_cache()
+            t0 = _clock()
+            result = flexlink.simulate(p, c, STEP_RAD, DURATION_S)
+            times.append(_since(t0))
+        out[name] = _stats(times)
+    t0 = _clock()
+    reference = flexlink.simulate(plant, paper_controller(), STEP_RAD, DURATION_S, engine="reference")
+    out["reference_simulate_s"] = _since(t0)[1]
+    out["default_equals_reference_bit_for_bit"] = all(
+        np.array_equal(getattr(result, s), getattr(reference, s)) for s in ("theta_t", "V_m", "V_p", "stage")
+    )
     out["reference_metrics"] = run_metrics(reference).as_dict()
     return out
-
-
-# ----------------------------------------------------------------------------- 2. python-control
-
-
-def variant_plants(n_cases: int, seed: int = 0) -> list:
-    """Payload and friction variants of the paper's rig.
-
-    Payload: modal frequencies scaled by ``1/sqrt(1 + dm)``, ``dm ~ U(-0.2, 0.5)``;
-    Coulomb friction ``~ U(0, 0.04) N m``, static friction ``Coulomb * U(1, 1.5)``.
-    """
-    rng = np.random.default_rng(seed)
-    base = paper_platform()
-    plants = []
-    for i in range(n_cases):
-        dm = rng.uniform(-0.2, 0.5)
-        fc = rng.uniform(0.0, 0.04)
-        fs = fc * rng.uniform(1.0, 1.5)
-        link = replace(base.link, omega_rad_s=base.link.omega_rad_s / np.sqrt(1.0 + dm))
-        motor = replace(base.motor, coulomb_friction_N_m=fc, static_friction_N_m=fs)
-        plants.append(replace(base, link=link, motor=motor, name=f"variant-{i}"))
-    return plants
-
-
-def _cpu_seconds() -> float:
-    """CPU time of this process and its finished children (user + system) [s]."""
-    own = resource.getrusage(resource.RUSAGE_SELF)
-    kids = resource.getrusage(resource.RUSAGE_CHILDREN)
-    return own.ru_utime + own.ru_stime + kids.ru_utime + kids.ru_stime
-
-
-def bench_batch(n_cases: int, n_workers: int, backends: list[str]) -> dict:
-    t0 = time.perf_counter()
-    plants = variant_plants(n_cases)
-    build_s = time.perf_counter() - t0
-    controller = paper_controller()
-    simulate_batch(plants[:8], controller, STEP_RAD, DURATION_S, n_workers=n_workers)  # warm-up
-    out: dict = {"n_cases": n_cases, "n_workers": n_workers, "build_plants_s": build_s}
-    result = None
-    out["backends"] = backends
-    for backend in backends:
-        gc.collect()
-        cpu0 = _cpu_seconds()
-        t0 = time.perf_counter()
-        result = simulate_batch(plants, controller, STEP_RAD, DURATION_S, n_workers=n_workers, backend=backend)
-        wall = time.perf_counter() - t0
-        cpu = _cpu_seconds() - cpu0
-        out[backend] = {"wall_s": wall, "cpu_s": cpu, "cases_per_s": n_cases / wall}
-    # spot check against the pure-Python reference
-    worst = 0.0
-    for i in range(3):
-        ref = run_metrics(simulate(plants[i], paper_controller(), STEP_RAD, DURATION_S)).as_dict()
-        for name in METRICS:
-            a, b = ref[name], float(getattr(result, name)[i])
-            if not (np.isnan(a) and np.isnan(b)):
-                worst = max(worst, abs(a - b))
-    out["max_abs_metric_diff_vs_reference_3_cases"] = worst
-    out["switched_fraction"] = float(np.mean(np.isfinite(result.switch_time_s)))
-    return out
-
-
-# ----------------------------------------------------------------------------- 5. step latency
-
-
-def bench_step() -> dict:
-    """Replay the sensor readings of a 22 s, 4-move run into a fresh controller, timing each ``step``."""
-    plant = paper_platform()
-    schedule = [(0.0, 0.5), (5.5, 0.0), (11.0, -0.3), (16.5, 0.2)]
-    duration_s = 22.0
-    ref = simulate(plant, paper_controller(), schedule, duration_s)
-    ts = ref.sample_time_s
-    readings = [
-        Measurement(
-            float(ref.theta_m[k]),
-            float(ref.gamma_coup[k]),
-            float(ref.v_tip[k]) if ref.v_tip_valid[k] else 0.0,
-            bool(ref.v_tip_valid[k]),
-        )
-        for k in range(ref.t.size)
-    ]
-    controller = paper_controller()
-    step = controller.step
-    ns = np.empty(ref.t.size, dtype=np.int64)
-    stages = np.empty(ref.t.size, dtype=np.int8)
-    clock = time.perf_counter_ns
-    next_sp = 0
-    for k, m in enumerate(readings):
-        while next_sp < len(schedule) and schedule[next_sp][0] <= k * ts + 1e-12:
-            controller.set_reference(schedule[next_sp][1])
-            next_sp += 1
-        t0 = clock()
-        cmd = step(m)
-        ns[k] = clock() - t0
-        stages[k] = cmd.stage
-    overhead = min(-clock() + clock() for _ in range(1000))  # back-to-back reads
-    us = ns / 1e3
-    by_stage = {}
-    for name, code in (("STAGE1", 1), ("BRAKE", 2), ("STAGE2", 3), ("DONE", 4)):
-        sel = us[stages == code]
-        if sel.size:
-            by_stage[name] = {
-                "calls": int(sel.size),
-                "median_us": float(np.median(sel)),
-                "p99_us": float(np.percentile(sel, 99)),
-            }
-    active = us[(stages == 1) | (stages == 3)]
-    return {
-        "calls": int(us.size),
-        "median_us": float(np.median(us)),
-        "p99_us": float(np.percentile(us, 99)),
-        "max_us": float(us.max()),
-        "stage1_stage2_only": {
-            "calls": int(active.size),
-            "median_us": float(np.median(active)),
-            "p99_us": float(np.percentile(active, 99)),
-        },
-        "by_stage": by_stage,
-        "timer_overhead_ns": int(overhead),
-        "replay_matches_reference_stages": bool(np.array_equal(stages, ref.stage)),
-    }
-
-
-# ----------------------------------------------------------------------------- 6. memory
-
-
-def memory_child(n_cases: int, n_workers: int) -> dict:
-    """Run in a child process: peak RSS of the 10,000-case batch without series."""
-    import tracemalloc
-
-    plants = variant_plants(n_cases)
-    controller = paper_controller()
-    simulate_batch(plants[:2], controller, STEP_RAD, DURATION_S, n_workers=1)  # load the cached kernel
-    before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-    tracemalloc.start()
-    simulate_batch(plants, controller, STEP_RAD, DURATION_S, n_workers=n_workers)
-    _, traced_peak = tracemalloc.get_traced_memory()
-    tracemalloc.stop()
-    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-    return {
-        "n_cases": n_cases,
-        "maxrss_MB": peak,
-        "maxrss_before_batch_MB": before,
-        "tracemalloc_peak_during_batch_MB": traced_peak / 2**20,
-    }
-
-
-def bench_memory(n_cases: int, n_workers: int) -> dict:
-    cmd = [sys.executable, str(Path(__file__).resolve()), "--memory-child", str(n_cases), "--workers", str(n_workers)]
-    proc = subprocess.run(cmd, check=True, capture_output=True, text=True)
-    return json.loads(proc.stdout.strip().splitlines()[-1])
-
-
-# ----------------------------------------------------------------------------- report
 
 
 def machine() -> dict:
@@ -259,34 +122,103 @@ def machine() -> dict:
     }
 
 
-def text_report(report: dict) -> str:
-    """The figures of ``report`` as lines, ratios next to the times."""
-    k, r, m = report["kernel"], report["ratios"], report["machine"]
-    pc = report["python_control"]
-    lines = [
-        f"machine: {m['cpu']}, {m['cores']} cores, load average {m['load_average_at_start']}",
-        f"one 10 s maneuver, kernel (plain loops): {k['kernel_plain_loops']['median_s'] * 1e3:9.3f} ms"
-        f" = {r['kernel_over_c']:.2f} x C",
-        f"one 10 s maneuver, kernel (exact BLAS):  {k['kernel_exact_blas']['median_s'] * 1e3:9.3f} ms"
-        f" = {r['kernel_exact_over_c']:.2f} x C",
-        f"one 10 s maneuver, simulate_compiled:    {k['simulate_compiled_end_to_end']['median_s'] * 1e3:9.3f} ms"
-        f" = {r['simulate_compiled_over_c']:.2f} x C",
-        f"one 10 s maneuver, plain C (cc -O2):     {report['c_loop']['median_s'] * 1e3:9.3f} ms",
-        f"one 10 s maneuver, python-control:       {pc['scaled_to_10s_s']:9.3f} s "
-        f" = {r['python_control_over_kernel']:.0f} x kernel (measured over {pc['horizon_s']} s, scaled)",
-        f"one 10 s maneuver, pure-Python simulate: {k['reference_python_simulate_s']:9.3f} s "
-        f" = {r['python_simulate_over_kernel']:.0f} x kernel",
-    ]
+def ratios_and_targets(report: dict, n_cases: int) -> None:
+    s, c_s = report["single"], report["c_loop"].get("cpu_median_s", float("nan"))
+    kernel_s = s["kernel_alone"]["cpu_median_s"]
+    e2e_s = s["simulate_end_to_end"]["cpu_median_s"]
     batch = report["batch"]
-    for name in batch["backends"]:
-        b = batch[name]
+    default_backend = simulate_batch.__kwdefaults__["backend"]
+    batch_s = batch.get(default_backend, {}).get("wall_s", float("nan")) * 10_000 / n_cases
+    batch_cpu_s = batch.get(default_backend, {}).get("cpu_s", float("nan")) * 10_000 / n_cases
+    c_limit_s = c_s * 10_000 / batch["n_workers"]
+    report["ratios"] = {
+        "simulate_over_c": e2e_s / c_s,
+        "simulate_new_plant_over_c": s["simulate_end_to_end_new_plant"]["cpu_median_s"] / c_s,
+        "kernel_over_c": kernel_s / c_s,
+        "reference_over_c": s["reference_simulate_s"] / c_s,
+        "python_control_over_c": report["python_control"]["scaled_to_10s_s"] / c_s,
+        "batch_10000_over_c_limit": batch_s / c_limit_s,
+        "batch_10000_cpu_over_c_cpu": batch_cpu_s / (c_s * 10_000),
+        "batch_cpu_per_case_over_kernel_alone": batch.get(default_backend, {}).get(
+            "cpu_per_case_over_kernel_alone", float("nan")
+        ),
+    }
+    report["batch"]["c_limit_10000_s"] = c_limit_s
+    targets = {
+        "simulate_end_to_end_within_2x_c": e2e_s <= 2 * c_s,
+        f"batch_10000_within_6s_on_2_cores_{default_backend}": batch_s <= 6.0,
+        "batch_10000_cpu_within_12s": batch_cpu_s <= 12.0,
+        "batch_memory_under_300MB": report["memory"]["maxrss_MB"] < 300.0,
+        "step_median_under_10us": report["step"]["median_us"] < 10.0,
+    }
+    modes = {row["n_modes"]: row for row in report["modes"]["rows"]}
+    if 12 in modes:
+        targets["12_modes_within_3x_4_modes"] = modes[12]["simulate_over_4_modes"] <= 3.0
+    cold = report.get("cold_start")
+    if cold:
+        targets["first_cli_simulate_under_20s_cold"] = cold["cli_simulate_cold"]["wall_s"] < 20.0
+        targets["later_first_simulate_call_under_1s"] = cold["api_simulate_warm"]["first_simulate_s"] < 1.0
+    report["targets"] = targets
+
+
+def text_report(report: dict) -> str:
+    """The figures of ``report`` as lines, ratios to the C loop next to the times."""
+    s, r, m, c = report["single"], report["ratios"], report["machine"], report["c_loop"]
+    ms = 1e3
+    lines = [
+        f"machine: {m['cpu']}, {m['cores']} cores, load average {m['load_average_at_start']} -> "
+        f"{m['load_average_at_end']}",
+        "CPU time per call (median; wall in the JSON), ratios to the C loop of this run:",
+        f"10 s maneuver, plain C (cc -O2):              {c['cpu_median_s'] * ms:8.3f} ms = 1",
+        f"10 s maneuver, flexlink.simulate end to end:  {s['simulate_end_to_end']['cpu_median_s'] * ms:8.3f} ms"
+        f" = {r['simulate_over_c']:.2f} x C",
+        f"  the same, set-up cache cleared each call:   "
+        f"{s['simulate_end_to_end_new_plant']['cpu_median_s'] * ms:8.3f} ms"
+        f" = {r['simulate_new_plant_over_c']:.2f} x C",
+        f"  kernel call alone:                          {s['kernel_alone']['cpu_median_s'] * ms:8.3f} ms"
+        f" = {r['kernel_over_c']:.2f} x C",
+        f"  engine='reference' (pure Python):           {s['reference_simulate_s'] * ms:8.1f} ms"
+        f" = {r['reference_over_c']:.0f} x C (bit-identical: {s['default_equals_reference_bit_for_bit']})",
+        f"  python-control loop (scaled to 10 s):       {report['python_control']['scaled_to_10s_s']:8.2f} s"
+        f"  = {r['python_control_over_c']:.0f} x C",
+    ]
+    b = report["batch"]
+    c_limit = b["c_limit_10000_s"] * b["n_cases"] / 10_000
+    lines.append(
+        f"{b['n_cases']} variants, {b['n_workers']} workers: C limit {c_limit:.2f} s,"
+        f" kernel alone {b['kernel_alone_per_case_s'] * ms:.3f} ms/case, packing {b['pack_s']:.3f} s"
+    )
+    for name in b["backends"]:
+        x = b[name]
         lines.append(
-            f"{batch['n_cases']} variants, {batch['n_workers']} workers, {name:9s}: {b['wall_s']:7.2f} s wall, "
-            f"{b['cpu_s']:7.2f} s CPU"
+            f"  {name:9s}: {x['wall_s']:6.2f} s wall ({x['wall_s'] / c_limit:.2f}"
+            f" x C limit), {x['cpu_s']:6.2f} s CPU = {x['cpu_per_case_over_kernel_alone']:.2f} x kernel alone per case"
         )
-    s = report["step"]
-    lines.append(f"controller step: median {s['median_us']:.2f} us, p99 {s['p99_us']:.2f} us over {s['calls']} calls")
-    lines.append(f"batch peak memory (child maxrss): {report['memory']['maxrss_MB']:.0f} MB")
+    lines.append(f"  batch CPU / C CPU for the same number of cases: {r['batch_10000_cpu_over_c_cpu']:.2f}")
+    lines.append(f"  peak RSS of the batch process: {report['memory']['maxrss_MB']:.0f} MB")
+    lines.append("modes (10 s, stage 2 off): n, states, simulate ms, x 4 modes, (n/n4)^2, kernel/C, ns/sample")
+    for row in report["modes"]["rows"]:
+        cells = (
+            f"{row['n_modes']:3d}",
+            f"{row['n_states']:3d}",
+            f"{row['simulate_s'] * ms:8.3f}",
+            f"{row['simulate_over_4_modes']:6.2f}",
+            f"{row['state_dim_squared_over_4_modes']:6.2f}",
+            f"{row['kernel_over_c']:6.2f}",
+            f"{row['kernel_ns_per_sample']:7.0f}",
+        )
+        lines.append("  " + " ".join(cells))
+    lines.append("duration: s, simulate ms, x 10 s, kernel us per simulated s")
+    for row in report["durations"]["rows"]:
+        lines.append(
+            f"  {row['duration_s']:5.1f} {row['simulate_s'] * ms:8.3f} {row['simulate_over_10s']:6.2f}"
+            f" {row['kernel_us_per_simulated_s']:8.1f}"
+        )
+    for name, entry in report.get("cold_start", {}).items():
+        extra = "".join(f", {k} {v:.2f} s" for k, v in entry.items() if k.endswith("_s") and k != "wall_s")
+        lines.append(f"cold start {name}: {entry['wall_s']:.2f} s process{extra}; notice: {entry['compile_notice']}")
+    st = report["step"]
+    lines.append(f"controller step: median {st['median_us']:.2f} us, p99 {st['p99_us']:.2f} us")
     lines += [f"  target {name}: {'met' if ok else 'MISSED'}" for name, ok in report["targets"].items()]
     return "\n".join(lines)
 
@@ -296,9 +228,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--json", action="store_true", help="print one JSON document")
     parser.add_argument("--cases", type=int, default=10_000, help="batch size (default 10000)")
     parser.add_argument("--workers", type=int, default=2, help="batch workers (default 2)")
-    parser.add_argument("--repeats", type=int, default=30, help="repeats of the single maneuver (default 30)")
+    parser.add_argument("--repeats", type=int, default=30, help="repeats of single maneuvers (default 30)")
     parser.add_argument("--pc-horizon", type=float, default=1.0, help="python-control horizon [s] (default 1)")
     parser.add_argument("--backends", default="threads,processes", help="batch backends to time")
+    parser.add_argument("--no-cold", action="store_true", help="skip the cold-start processes")
+    parser.add_argument("--cold-robustness", action="store_true", help="also time `flexlink robustness --quick`")
     parser.add_argument("--memory-child", type=int, default=0, help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.memory_child:
@@ -306,47 +240,23 @@ def main(argv: list[str] | None = None) -> int:
         return 0
 
     report: dict = {"machine": machine()}
-    report["kernel"] = bench_kernel(args.repeats)
+    report["single"] = bench_single(args.repeats)
     report["c_loop"] = bench_c(max(args.repeats, 100))
     report["python_control"] = bench_python_control(args.pc_horizon)
     report["batch"] = bench_batch(args.cases, args.workers, args.backends.split(","))
-    report["step"] = bench_step()
     report["memory"] = bench_memory(args.cases, args.workers)
+    report["modes"] = bench_modes(max(5, args.repeats // 3))
+    report["durations"] = bench_durations(max(5, args.repeats // 3))
+    if not args.no_cold:
+        report["cold_start"] = bench_cold_start(args.cold_robustness)
+    report["step"] = bench_step()
     report["machine"]["load_average_at_end"] = list(os.getloadavg())
-
-    kernel_s = report["kernel"]["kernel_plain_loops"]["median_s"]
-    e2e_s = report["kernel"]["simulate_compiled_end_to_end"]["median_s"]
-    exact_s = report["kernel"]["kernel_exact_blas"]["median_s"]
-    c_s = report["c_loop"].get("median_s", float("nan"))
-    pc_s = report["python_control"]["scaled_to_10s_s"]
-    default_backend = simulate_batch.__kwdefaults__["backend"]
-    batch_s = report["batch"].get(default_backend, {}).get("wall_s", float("nan"))
-    c_metrics = {k: report["c_loop"].get(k) for k in METRICS}
-    k_metrics = report["kernel"]["kernel_metrics"]
+    k_metrics = report["single"]["kernel_metrics"]
     report["c_loop"]["max_abs_metric_diff_vs_kernel"] = max(
-        abs(c_metrics[k] - k_metrics[k]) for k in METRICS if np.isfinite(k_metrics[k])
+        abs(report["c_loop"][k] - k_metrics[k]) for k in METRICS if k in report["c_loop"] and np.isfinite(k_metrics[k])
     )
-    report["ratios"] = {
-        "kernel_over_c": kernel_s / c_s,
-        "simulate_compiled_over_c": e2e_s / c_s,
-        "kernel_exact_over_c": exact_s / c_s,
-        "python_control_over_kernel": pc_s / kernel_s,
-        "python_control_over_simulate_compiled": pc_s / e2e_s,
-        "python_simulate_over_kernel": report["kernel"]["reference_python_simulate_s"] / kernel_s,
-    }
-    scale = 10_000 / args.cases
-    report["targets"] = {
-        "maneuver_within_5x_c": kernel_s <= 5 * c_s,
-        "maneuver_1000x_faster_than_python_control": pc_s >= 1000 * kernel_s,
-        f"batch_10000_under_20s_on_2_cores_{default_backend}": batch_s * scale < 20.0,
-        "step_median_under_10us": report["step"]["median_us"] < 10.0,
-        "step_p99_under_50us": report["step"]["p99_us"] < 50.0,
-        "batch_memory_under_500MB": report["memory"]["maxrss_MB"] < 500.0,
-    }
-    if args.json:
-        print(json.dumps(report, indent=2))
-        return 0
-    print(text_report(report))
+    ratios_and_targets(report, args.cases)
+    print(json.dumps(report, indent=2) if args.json else text_report(report))
     return 0
 
 

@@ -112,6 +112,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.command is None:
         parser.print_help()
         return 2
+    from flexlink.sim.jit_cache import set_compile_notice
+
+    set_compile_notice(lambda message: print(f"flexlink {args.command}: {message}", file=sys.stderr, flush=True))
     try:
         return int(runners[args.command](args) or 0)
     except KeyboardInterrupt:
