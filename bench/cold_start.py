@@ -1,7 +1,7 @@
 """First runs after a fresh install (``bench/run.py``): an empty numba cache, then the same again.
 
 Each command runs in a new process with ``NUMBA_CACHE_DIR`` pointing at an empty
-temporary directory, so the kernel is compiled as on a machine that never ran
+temporary directory of its own, so the kernel is compiled as on a machine that never ran
 flexlink (the Python bytecode of the installed packages exists, as after ``pip
 install``); the second run of the same command finds the cache. Measured: the
 process's wall time and, for the API, the first ``flexlink.simulate`` call alone.
@@ -70,7 +70,6 @@ def bench_cold_start(include_robustness: bool) -> dict:
     out: dict = {}
     with tempfile.TemporaryDirectory(prefix="flexlink-cold-") as tmp:
         root = Path(tmp)
-        env = dict(os.environ, NUMBA_CACHE_DIR=str(root / "numba-cache"), MPLBACKEND="Agg")
         (root / "sweep.toml").write_text(SWEEP_SPEC)
         commands = {
             "api_simulate": [sys.executable, "-c", API_PROBE],
@@ -81,6 +80,7 @@ def bench_cold_start(include_robustness: bool) -> dict:
         if include_robustness:
             commands["cli_robustness_quick"] = [*_flexlink(), "robustness", "--quick", "--out", "rob", "--no-progress"]
         for name, cmd in commands.items():
+            env = dict(os.environ, NUMBA_CACHE_DIR=str(root / f"numba-cache-{name}"), MPLBACKEND="Agg")
             for when in ("cold", "warm"):
                 if name.startswith("cli_sweep") and (root / "sweep").exists():
                     subprocess.run(["rm", "-rf", str(root / "sweep")], check=True)

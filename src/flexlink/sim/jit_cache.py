@@ -18,8 +18,8 @@ from __future__ import annotations
 import threading
 from collections.abc import Callable
 
-COMPILE_SECONDS = {"run_case": 15, "run_cases": 10}
-"""About how long a cold compile takes on a 2-core machine [s] (``bench/run.py --cold`` measures it)."""
+COMPILE_SECONDS = {"run_case": 8, "run_cases": 10}
+"""About how long a cold compile takes [s]: 6.6 s and 9.7 s of CPU measured (``bench/run.py``, cold start)."""
 
 WHAT = {"run_case": "the simulation kernel", "run_cases": "the batch kernel"}
 

@@ -34,6 +34,10 @@ HOT = {"cache": True, "nogil": True, "_nrt": False}
 """Options of the per-sample functions: without numba's reference counting (NRT), which
 would otherwise count every array passed to a helper (two atomic operations each, several
 times the cost of the arithmetic). They allocate nothing; callers pass work buffers."""
+INLINE = {**HOT, "inline": "always"}
+"""Helpers are inlined into their caller by numba itself: compiled once, inside the entry
+point, instead of once on their own and again in every caller (a cold compile takes
+about half the time)."""
 
 # supervisor stages (flexlink.control.supervisor.Stage)
 IDLE, STAGE1, BRAKE, STAGE2, DONE = 0, 1, 2, 3, 4
@@ -77,7 +81,7 @@ SETPOINT_SLACK_S = 1e-12  # simulate() applies a set-point when t_sp <= t_k + 1e
 # ----------------------------------------------------------------------------- controller
 
 
-@njit(**HOT)
+@njit(**INLINE)
 def _sos_step(sos, state, row, u):
     """``SecondOrderSection.step``: transposed direct form II, state updated in place."""
     y = sos[row, 0] * u + state[row, 0]
@@ -88,7 +92,7 @@ def _sos_step(sos, state, row, u):
     return y
 
 
-@njit(**HOT)
+@njit(**INLINE)
 def _clip(value, limit):
     """``controller._clip``."""
     if value > limit:
@@ -98,7 +102,7 @@ def _clip(value, limit):
     return value
 
 
-@njit(**HOT)
+@njit(**INLINE)
 def _enter(state_i, stage):
     """``SupervisorState.enter``."""
     state_i[S_STAGE] = stage
@@ -109,7 +113,7 @@ def _enter(state_i, stage):
     state_i[S_QUIET] = 0
 
 
-@njit(**HOT)
+@njit(**INLINE)
 def window_sum(window, head, length, capacity, compensated):
     """Python's ``sum(list)`` of the ring buffer, oldest first (Neumaier-compensated on Python >= 3.12)."""
     total = 0.0
@@ -134,7 +138,7 @@ def window_sum(window, head, length, capacity, compensated):
     return total
 
 
-@njit(**HOT)
+@njit(**INLINE)
 def _motor_settled(ctrl_f, ctrl_i, state_i, window, V_m):
     """``Supervisor.motor_settled``, eq. (20): mean of the last N ``|V_m|`` <= mu."""
     n = ctrl_i[K_N]
@@ -154,7 +158,7 @@ def _motor_settled(ctrl_f, ctrl_i, state_i, window, V_m):
     return window_sum(window, head, length, n, ctrl_i[K_COMPENSATED]) <= ctrl_f[C_MU_N]
 
 
-@njit(**HOT)
+@njit(**INLINE)
 def _should_switch(ctrl_f, ctrl_i, state_i, window, V_m, position_error_rad, v_tip_valid):
     """``Supervisor.should_switch``: eq. (20) alone (paper) or held near the target (guarded)."""
     settled = _motor_settled(ctrl_f, ctrl_i, state_i, window, V_m)
@@ -167,7 +171,7 @@ def _should_switch(ctrl_f, ctrl_i, state_i, window, V_m, position_error_rad, v_t
     return state_i[S_HOLD] >= ctrl_i[K_HOLD]
 
 
-@njit(**HOT)
+@njit(**INLINE)
 def _vibration_gone(ctrl_f, ctrl_i, state_i, v_tip, valid):
     """``Supervisor.vibration_gone``."""
     if valid and abs(v_tip) <= ctrl_f[C_DONE_V]:
@@ -177,7 +181,7 @@ def _vibration_gone(ctrl_f, ctrl_i, state_i, v_tip, valid):
     return state_i[S_QUIET] >= ctrl_i[K_DONE_HOLD] or state_i[S_SAMPLES] >= ctrl_i[K_TIMEOUT]
 
 
-@njit(**HOT)
+@njit(**INLINE)
 def set_reference(state_f, state_i, theta_t_ref_rad):
     """``TwoStageController.set_reference``."""
     if state_i[S_STAGE] == STAGE1 and not state_i[S_NEWREF]:
@@ -188,7 +192,7 @@ def set_reference(state_f, state_i, theta_t_ref_rad):
         state_i[S_NEWREF] = 1
 
 
-@njit(**HOT)
+@njit(**INLINE)
 def controller_step(sos, ctrl_f, ctrl_i, sos_state, window, state_f, state_i, theta_m, gamma_coup, v_tip, valid):
     """``TwoStageController.step`` -> ``(V_m, V_p, brake, stage)``."""
     if state_i[S_NEWREF]:
@@ -235,7 +239,7 @@ def controller_step(sos, ctrl_f, ctrl_i, sos_state, window, state_f, state_i, th
 # ----------------------------------------------------------------------------- plant
 
 
-@njit(**HOT)
+@njit(**INLINE)
 def _propagate(phis_t, gams, regime_set, level, x, V_m, V_p, gamma_f, out):
     """``out = Phi_level @ x + Gamma_level @ [V_m, V_p, gamma_f]``, rows summed left to right.
 
@@ -255,13 +259,13 @@ def _propagate(phis_t, gams, regime_set, level, x, V_m, V_p, gamma_f, out):
         out[i] = out[i] + (g + gams[regime_set, level, i, 2] * gamma_f)
 
 
-@njit(**HOT)
+@njit(**INLINE)
 def _copy(src, dst):
     for i in range(src.shape[0]):
         dst[i] = src[i]
 
 
-@njit(**HOT)
+@njit(**INLINE)
 def _drive_torque(plant_f, coupling, x, V_m, V_p):
     """``HybridStepper.drive_torque``: ``n K_m V_m - Gamma_hub`` [N m]."""
     acc = coupling[0] * x[2]
@@ -270,7 +274,7 @@ def _drive_torque(plant_f, coupling, x, V_m, V_p):
     return plant_f[P_NKM] * V_m - (acc + plant_f[P_HUB_PEA] * V_p)
 
 
-@njit(**HOT)
+@njit(**INLINE)
 def _leave_rest(plant_f, coupling, x, V_m, V_p):
     torque = _drive_torque(plant_f, coupling, x, V_m, V_p)
     if abs(torque) > plant_f[P_FS]:
@@ -278,7 +282,7 @@ def _leave_rest(plant_f, coupling, x, V_m, V_p):
     return STUCK
 
 
-@njit(**HOT)
+@njit(**INLINE)
 def _advance_with_events(phis_t, gams, plant_f, coupling, x, x_try, regime, V_m, V_p):
     """``HybridStepper._advance_with_events``: regime changes bracketed on the dyadic grid."""
     levels = phis_t.shape[1] - 1
@@ -318,7 +322,7 @@ def _advance_with_events(phis_t, gams, plant_f, coupling, x, x_try, regime, V_m,
     return regime
 
 
-@njit(**HOT)
+@njit(**INLINE)
 def advance(phis_t, gams, plant_f, coupling, frictionless, x, x_try, regime, V_m, V_p, braked):
     """``HybridStepper.advance`` in place on ``x``; returns the new regime."""
     vm_max = plant_f[P_VM_MAX]
@@ -348,7 +352,7 @@ def advance(phis_t, gams, plant_f, coupling, frictionless, x, x_try, regime, V_m
     return _advance_with_events(phis_t, gams, plant_f, coupling, x, x_try, regime, V_m, V_p)
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def dyadic_propagators(a, b, dt, phis_t, gams):
     """ZOH propagators over ``dt / 2^k`` into ``phis_t[k]`` (``Phi_k^T``) and ``gams[k]`` (n, m), k = 0..levels.
 
@@ -417,7 +421,7 @@ def dyadic_propagators(a, b, dt, phis_t, gams):
 # ----------------------------------------------------------------------------- loop
 
 
-@njit(**HOT)
+@njit(**INLINE)
 def _nan_max(current, value):
     """Running ``np.max``: NaN wins."""
     if current != current:
@@ -433,7 +437,7 @@ def work_buffers(n_states: int, delay: int) -> tuple[np.ndarray, ...]:
     return (np.zeros(n_states), np.zeros(4), np.zeros(queue), np.zeros(queue), np.ones(queue, dtype=np.bool_))
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def _work_buffers(n_states, delay):
     """``work_buffers`` inside the batch kernel (same types)."""
     queue = max(delay, 1)
@@ -585,7 +589,7 @@ def run_case(plant, ctrl, state, schedule, x, n_samples, delay, metric_q, record
 # ----------------------------------------------------------------------------- batches
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def plant_matrices(model, modal, plant_f, m, locked, a, b):
     """``FlexibleLinkPlant.matrices(locked)`` into zeroed ``a`` (n, n) and ``b`` (n, 3), operation for operation."""
     n = 2 + 2 * m
@@ -619,7 +623,7 @@ def plant_matrices(model, modal, plant_f, m, locked, a, b):
         b[dq, 1] += modal[L_PEA, i]
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def output_matrices(model, modal, plant_f, m, c_out, d_vp):
     """``FlexibleLinkPlant.output_matrices``: ``c_out`` (4, n) zeroed, ``d_vp`` the V_p column of D."""
     c_out[0, 0] = 1.0
@@ -634,7 +638,7 @@ def output_matrices(model, modal, plant_f, m, c_out, d_vp):
     d_vp[3] = 0.0
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def _batch_case(case, row, batch, levels, metric_q, record, out):
     """Case ``case`` of a padded batch (``flexlink.sim.flatten.FlatBatch``) into row ``row`` of ``out``."""
     plants, controllers, references, cases = batch

@@ -179,7 +179,7 @@ def evaluate_case(case: Case) -> dict[str, float]:
     plant = case_plant(case.params, case.base, case.case_id)
     controller = case_controller(case.params, case.base)
     reference, move_start_s = case_reference(case.params)
-    result = simulate(plant, controller, reference, float(case.params["scenario.duration_s"]))
+    result = simulate(plant, controller, reference, float(case.params["scenario.duration_s"]), engine="reference")
     return run_metrics(result, move_start_s=move_start_s).as_dict()
 
 
