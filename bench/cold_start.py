@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import os
+import resource
 import subprocess
 import sys
 import tempfile
@@ -55,10 +56,16 @@ coulomb_friction_N_m = [0.0, 0.02, 0.04, 0.06]
 """
 
 
-def _run(cmd: list[str], env: dict[str, str], cwd: Path) -> tuple[float, str, str]:
-    t0 = time.perf_counter()
+def _children_cpu_s() -> float:
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
+
+
+def _run(cmd: list[str], env: dict[str, str], cwd: Path) -> tuple[float, float, str, str]:
+    """(wall, CPU of the process and its children, stdout, stderr)."""
+    t0, c0 = time.perf_counter(), _children_cpu_s()
     proc = subprocess.run(cmd, env=env, cwd=cwd, capture_output=True, text=True, check=True)
-    return time.perf_counter() - t0, proc.stdout, proc.stderr
+    return time.perf_counter() - t0, _children_cpu_s() - c0, proc.stdout, proc.stderr
 
 
 def _flexlink() -> list[str]:
@@ -84,8 +91,8 @@ def bench_cold_start(include_robustness: bool) -> dict:
             for when in ("cold", "warm"):
                 if name.startswith("cli_sweep") and (root / "sweep").exists():
                     subprocess.run(["rm", "-rf", str(root / "sweep")], check=True)
-                wall, stdout, stderr = _run(cmd, env, root)
-                entry = {"wall_s": wall}
+                wall, cpu, stdout, stderr = _run(cmd, env, root)
+                entry = {"wall_s": wall, "cpu_s": cpu}
                 if name.startswith("api_"):
                     entry |= json.loads(stdout.strip().splitlines()[-1])
                 notices = [line for line in stderr.splitlines() if "compiling" in line]
