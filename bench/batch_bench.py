@@ -48,14 +48,12 @@ def _cpu_seconds() -> float:
 
 
 def kernel_per_case_s(plants: list, n: int) -> float:
-    """Mean CPU time of the kernel call alone (set-up excluded) over the first ``n`` variants, one at a time."""
-    total = 0.0
-    for plant in plants[:n]:
-        case = compile_case(plant, paper_controller(), STEP_RAD, DURATION_S)
-        t0 = time.process_time()
+    """Mean CPU time of the kernel alone (set-up excluded) on the first ``n`` variants, run one after the other."""
+    cases = [compile_case(plant, paper_controller(), STEP_RAD, DURATION_S) for plant in plants[:n]]
+    t0 = time.process_time()
+    for case in cases:
         case.run(record=False)
-        total += time.process_time() - t0
-    return total / min(n, len(plants))
+    return (time.process_time() - t0) / len(cases)
 
 
 def bench_batch(n_cases: int, n_workers: int, backends: list[str]) -> dict:

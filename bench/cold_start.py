@@ -23,12 +23,13 @@ import json, time
 t0 = time.perf_counter()
 import flexlink as fl
 plant, controller = fl.paper_platform(), fl.paper_controller()
-t1 = time.perf_counter()
+t1, c1 = time.perf_counter(), time.process_time()
 fl.simulate(plant, controller, 0.5, 10.0)
-t2 = time.perf_counter()
+t2, c2 = time.perf_counter(), time.process_time()
 fl.simulate(plant, fl.paper_controller(), 0.5, 10.0)
 t3 = time.perf_counter()
-print(json.dumps({"import_and_build_s": t1 - t0, "first_simulate_s": t2 - t1, "second_simulate_s": t3 - t2}))
+print(json.dumps({"import_and_build_s": t1 - t0, "first_simulate_s": t2 - t1, "first_simulate_cpu_s": c2 - c1,
+                  "second_simulate_s": t3 - t2}))
 """
 
 BATCH_PROBE = """

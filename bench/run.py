@@ -158,6 +158,8 @@ def ratios_and_targets(report: dict, n_cases: int) -> None:
     if cold:
         targets["first_cli_simulate_under_20s_cold"] = cold["cli_simulate_cold"]["wall_s"] < 20.0
         targets["later_first_simulate_call_under_1s"] = cold["api_simulate_warm"]["first_simulate_s"] < 1.0
+        targets["first_cli_simulate_under_20s_cold_cpu"] = cold["cli_simulate_cold"]["cpu_s"] < 20.0
+        targets["later_first_simulate_call_under_1s_cpu"] = cold["api_simulate_warm"]["first_simulate_cpu_s"] < 1.0
     report["targets"] = targets
 
 
