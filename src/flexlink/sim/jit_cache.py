@@ -18,8 +18,9 @@ from __future__ import annotations
 import threading
 from collections.abc import Callable
 
-COMPILE_SECONDS = {"run_case": 8, "run_cases": 10}
-"""About how long a cold compile takes [s]: 6.6 s and 9.7 s of CPU measured (``bench/run.py``, cold start)."""
+COMPILE_SECONDS = {"run_case": 10, "run_cases": 15}
+"""About how long a cold compile takes [s] (6.6-11 s and 16-28 s of CPU measured by ``bench/run.py``; the batch
+kernel includes the single-run one)."""
 
 WHAT = {"run_case": "the simulation kernel", "run_cases": "the batch kernel"}
 
