@@ -13,7 +13,7 @@ bit-identical to the reference's.
 The data come as flat arrays (``flexlink.sim.flatten`` packs them; the index constants
 below name their entries). Propagators are stored transposed (``phis_t[r, k] =
 Phi_k^T``): the product ``Phi x`` then runs over contiguous columns, all rows at once
-(vectorised), each row still summed in the order ``j = 0..n-1``. ``run_cases`` runs a
+(a loop the compiler can vectorise), each row still summed in the order ``j = 0..n-1``. ``run_cases`` runs a
 range of cases of a padded batch (threads run disjoint ranges at once), computing each
 plant's propagators in the kernel (``dyadic_propagators``).
 
