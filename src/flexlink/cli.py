@@ -216,6 +216,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.command not in runners:  # its module is not part of this installation
         print(f"flexlink {args.command}: error: this command is not available in this installation", file=sys.stderr)
         return 2
+    from flexlink.sim.jit_cache import set_compile_notice
+
+    set_compile_notice(lambda message: print(f"flexlink {args.command}: {message}", file=sys.stderr, flush=True))
     try:
         with warnings.catch_warnings():
             warnings.showwarning = _one_line_warning(args.command)

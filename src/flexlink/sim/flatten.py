@@ -4,11 +4,17 @@ Index constants (``kernel.P_*``, ``C_*``, ``K_*``, ``S_*``) name the entries. A 
 (``FlatBatch``) stacks the distinct plants, controllers and schedules, padded to the
 largest number of modes, filters, window length and set-points, and maps each case to
 one of each by index, so a controller or schedule shared by 10,000 cases is stored once.
+
+``kernel_plant`` packs what one compiled run needs of a plant (propagators included)
+and keeps the last ``propagators.CACHE_SIZE`` of them, keyed by a digest of every array
+and number packed, so a plant built again with the same parameters costs one lookup.
 """
 
 from __future__ import annotations
 
 import sys
+import threading
+from collections import OrderedDict
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -19,25 +25,10 @@ from flexlink.control.controller import ControllerState, TwoStageController
 from flexlink.control.supervisor import Stage, SupervisorState
 from flexlink.model.plant import FlexibleLinkPlant
 from flexlink.sim import kernel as K
+from flexlink.sim import propagators
 
 COMPENSATED_SUM = sys.version_info >= (3, 12)
 """Python's ``sum`` of floats is Neumaier-compensated from 3.12 on; the kernel follows it."""
-
-
-@dataclass(frozen=True)
-class FlatPlant:
-    """Continuous matrices (``[slip, locked]``) and scalars of one plant."""
-
-    a: np.ndarray  # (2, n, n)
-    b: np.ndarray  # (2, n, 3)
-    c_out: np.ndarray  # (4, n): theta_m, Gamma_coup, theta_t, v_tip
-    d_vp: np.ndarray  # (4,): the V_p column of D
-    coupling: np.ndarray  # (n_modes,)
-    plant_f: np.ndarray  # (P_SIZE,)
-
-    @property
-    def n_modes(self) -> int:
-        return int(self.coupling.shape[0])
 
 
 @dataclass(frozen=True)
@@ -53,11 +44,7 @@ class FlatController:
     state_i: np.ndarray  # (S_SIZE,)
 
 
-def flat_plant(plant: FlexibleLinkPlant, window_rad: float | None = None) -> FlatPlant:
-    """``plant`` as arrays; ``window_rad`` overrides the vibrometer window of ``plant``."""
-    slip = plant.matrices(locked=False)
-    locked = plant.matrices(locked=True)
-    c_out, d_out = plant.output_matrices()
+def _plant_scalars(plant: FlexibleLinkPlant, window_rad: float | None) -> np.ndarray:
     mot = plant.motor
     plant_f = np.zeros(K.P_SIZE)
     plant_f[K.P_NKM] = mot.nKm_N_m_per_V
@@ -67,14 +54,54 @@ def flat_plant(plant: FlexibleLinkPlant, window_rad: float | None = None) -> Fla
     plant_f[K.P_VP_MAX] = plant.V_p_max
     plant_f[K.P_WINDOW] = plant.vibrometer_window_rad if window_rad is None else window_rad
     plant_f[K.P_HUB_PEA] = plant.link.hub_pea_N_m_per_V
-    return FlatPlant(
-        a=np.ascontiguousarray(np.stack([slip[0], locked[0]])),
-        b=np.ascontiguousarray(np.stack([slip[1], locked[1]])),
-        c_out=np.ascontiguousarray(c_out),
-        d_vp=np.ascontiguousarray(d_out[:, 1]),
-        coupling=np.array(plant.link.coupling_N_m, dtype=float),
-        plant_f=plant_f,
+    return plant_f
+
+
+KernelPlant = tuple[np.ndarray, ...]
+"""``(phis_t, gams, c_out, d_vp, coupling, plant_f)``: the ``plant`` argument of ``kernel.run_case``."""
+
+_KERNEL_PLANTS: OrderedDict[bytes, KernelPlant] = OrderedDict()
+_KERNEL_LOCK = threading.Lock()
+
+
+def kernel_plant(plant: FlexibleLinkPlant, sample_time_s: float, levels: int, window_rad: float | None) -> KernelPlant:
+    """``plant`` packed for ``kernel.run_case`` with its dyadic propagators (cached: do not modify them).
+
+    The arrays stay writeable: numba types read-only arrays apart, which would compile
+    ``run_case`` a second time.
+    """
+    slip = plant.matrices(locked=False)
+    locked = plant.matrices(locked=True)
+    c_out, d_out = plant.output_matrices()
+    plant_f = _plant_scalars(plant, window_rad)
+    coupling = np.array(plant.link.coupling_N_m, dtype=float)
+    key = propagators.matrices_digest(*slip, *locked, c_out, d_out, coupling, plant_f, float(sample_time_s), levels)
+    with _KERNEL_LOCK:
+        hit = _KERNEL_PLANTS.get(key)
+        if hit is not None:
+            _KERNEL_PLANTS.move_to_end(key)
+            return hit
+    (phi_s, gam_s), (phi_l, gam_l) = propagators.plant_propagators(slip, locked, sample_time_s, levels)
+    packed = (
+        np.ascontiguousarray(np.stack([phi_s, phi_l]).transpose(0, 1, 3, 2)),
+        np.ascontiguousarray(np.stack([gam_s, gam_l])),
+        np.ascontiguousarray(c_out),
+        np.ascontiguousarray(d_out[:, 1]),
+        coupling,
+        plant_f,
     )
+    with _KERNEL_LOCK:
+        _KERNEL_PLANTS[key] = packed
+        while len(_KERNEL_PLANTS) > propagators.CACHE_SIZE:
+            _KERNEL_PLANTS.popitem(last=False)
+    return packed
+
+
+def clear_setup_cache() -> None:
+    """Forget every cached per-plant set-up (packed plants and propagators)."""
+    with _KERNEL_LOCK:
+        _KERNEL_PLANTS.clear()
+    propagators.clear_cache()
 
 
 def _sos_rows(sections: Sequence[SecondOrderSection]) -> np.ndarray:
@@ -177,11 +204,61 @@ def _stack(arrays: Sequence[np.ndarray], shape: tuple[int, ...], dtype: type = f
     return out
 
 
+MODAL_FIELDS = ("omega_rad_s", "zeta", "gamma", "coupling_N_m", "pea_gain_per_V", "phi_tip_m")
+"""Per-mode parameters of ``ModalLink`` in the order of ``kernel.L_*``."""
+
+
+def plant_parameters(plants: Sequence[FlexibleLinkPlant]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The parameters that ``kernel.plant_matrices`` builds each plant's matrices from, stacked.
+
+    ``(n_modes (P,), model (P, MODEL_SIZE), modal (P, 6, m_max) zero-padded, plant_f (P, P_SIZE))``:
+    gathering numbers is all a batch does per plant in Python.
+    """
+    n_modes = np.array([p.link.n_modes for p in plants], dtype=np.int64)
+    m_max = int(n_modes.max())
+    model = np.array(
+        [
+            (
+                p.motor.drive_gain_rad_s2_per_V,
+                p.motor.viscous_per_s,
+                p.motor.J0_kg_m2,
+                p.link.strain_pea_N_m_per_V,
+                p.link.length_m,
+            )
+            for p in plants
+        ],
+        dtype=float,
+    ).reshape(len(plants), K.MODEL_SIZE)
+    if np.all(n_modes == m_max):
+        modal = np.stack([np.array([getattr(p.link, f) for p in plants], dtype=float) for f in MODAL_FIELDS], axis=1)
+    else:
+        modal = np.zeros((len(plants), len(MODAL_FIELDS), m_max))
+        for i, p in enumerate(plants):
+            for j, f in enumerate(MODAL_FIELDS):
+                modal[i, j, : n_modes[i]] = getattr(p.link, f)
+    plant_f = np.array(
+        [
+            (
+                p.motor.nKm_N_m_per_V,
+                p.motor.coulomb_friction_N_m,
+                p.motor.breakaway_N_m,
+                p.motor.V_m_max,
+                p.V_p_max,
+                p.vibrometer_window_rad,
+                p.link.hub_pea_N_m_per_V,
+            )
+            for p in plants
+        ],
+        dtype=float,
+    ).reshape(len(plants), K.P_SIZE)
+    return n_modes, model, np.ascontiguousarray(modal), plant_f
+
+
 @dataclass(frozen=True)
 class FlatBatch:
     """The tuples that ``kernel.run_cases`` takes; one row per distinct plant/controller/schedule."""
 
-    plants: tuple[np.ndarray, ...]  # n_modes, a, b, c_out, d_vp, coupling, plant_f
+    plants: tuple[np.ndarray, ...]  # n_modes, model, modal, plant_f (plant_parameters)
     controllers: tuple[np.ndarray, ...]  # sos, ctrl_f, ctrl_i, sos_state, window, state_f, state_i
     references: tuple[np.ndarray, ...]  # sp_t, sp_v, n_sp
     cases: tuple[np.ndarray, ...]  # plant_idx, ctrl_idx, ref_idx, delay, n_samples
@@ -196,7 +273,7 @@ class FlatBatch:
 
 
 def flat_batch(
-    plants: Sequence[FlatPlant],
+    plants: Sequence[FlexibleLinkPlant],
     controllers: Sequence[FlatController],
     references: Sequence[tuple[np.ndarray, np.ndarray]],
     plant_idx: np.ndarray,
@@ -206,17 +283,7 @@ def flat_batch(
     n_samples: np.ndarray,
 ) -> FlatBatch:
     """Stack distinct items (padded) and the per-case indices into a ``FlatBatch``."""
-    m_max = max(p.n_modes for p in plants)
-    n_max = 2 + 2 * m_max
-    plant_t = (
-        np.array([p.n_modes for p in plants], dtype=np.int64),
-        _stack([p.a for p in plants], (2, n_max, n_max)),
-        _stack([p.b for p in plants], (2, n_max, 3)),
-        _stack([p.c_out for p in plants], (4, n_max)),
-        np.stack([p.d_vp for p in plants]),
-        _stack([p.coupling for p in plants], (m_max,)),
-        np.stack([p.plant_f for p in plants]),
-    )
+    plant_t = plant_parameters(plants)
     rows = max(c.sos.shape[0] for c in controllers)
     w_max = max(c.window.shape[0] for c in controllers)
     ctrl_t = (

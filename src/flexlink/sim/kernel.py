@@ -1,40 +1,43 @@
 """The sampled-data loop of ``simulate`` compiled with numba, metrics included.
 
-One call of ``run_case`` is one run of ``flexlink.sim.simulator.simulate`` with ideal
-sensors: per sample the set-point schedule, the outputs ``C x + D V_p`` (eqs. 8, 9),
-the vibrometer window, ``TwoStageController.step`` (stage 1 eqs. 12, 22-25, stage 2
-eq. 27, the supervisor of Fig. 6 / eq. 20 with both rules), the command delay line and
-``HybridStepper.advance`` (exact ZOH per regime, stick-slip located on the dyadic grid,
-brake). Every operation mirrors the reference in kind and order (same propagators,
-same sums from left to right, same comparisons). With ``blas`` the plant's
-matrix-vector products call the BLAS routine behind numpy's ``@`` (``_gemv``, through
-numba's own ``np.dot`` binding), and the series are bit-identical to the reference's;
-with plain loops (faster) they differ by rounding amplified by the loop gains.
+One call of ``run_case`` is one run of ``flexlink.sim.simulator.simulate_reference``
+with ideal sensors: per sample the set-point schedule, the outputs ``C x + D V_p``
+(eqs. 8, 9), the vibrometer window, ``TwoStageController.step`` (stage 1 eqs. 12,
+22-25, stage 2 eq. 27, the supervisor of Fig. 6 / eq. 20 with both rules), the command
+delay line and ``HybridStepper.advance`` (exact ZOH per regime, stick-slip located on
+the dyadic grid, brake). Every operation mirrors the reference in kind and order (same
+propagators, every product summed row by row from left to right as
+``flexlink.sim.propagators.row_sums`` does, same comparisons), so the series are
+bit-identical to the reference's.
 
 The data come as flat arrays (``flexlink.sim.flatten`` packs them; the index constants
-below name their entries). ``run_cases`` runs a range of cases of a padded batch
-(threads run disjoint ranges at once), computing each plant's propagators in the kernel
-(``dyadic_propagators``: Taylor series at the finest level, then the squarings
-``E <- 2 E + E^2`` of ``E = exp(M h) - I``, which keep full relative accuracy).
+below name their entries). Propagators are stored transposed (``phis_t[r, k] =
+Phi_k^T``): the product ``Phi x`` then runs over contiguous columns, all rows at once
+(a loop the compiler can vectorise), each row still summed in the order ``j = 0..n-1``. ``run_cases`` runs a
+range of cases of a padded batch (threads run disjoint ranges at once), computing each
+plant's propagators in the kernel (``dyadic_propagators``).
 
-All functions are ``cache=True`` (a second process loads the machine code from
-``__pycache__``) and ``nogil=True`` (threads run cases in parallel); the per-sample
-ones also ``_nrt=False`` (see ``HOT``). Keep every jitted function in this module:
-numba's cache does not see changes in other modules.
+All functions are ``cache=True`` (a second process loads the machine code from the
+cache, see docs/performance.md) and ``nogil=True`` (threads run cases in parallel); the
+per-sample ones also ``_nrt=False`` (see ``HOT``). Keep every jitted function in this
+module: numba's cache does not see changes in other modules. Only ``run_case`` and
+``run_cases`` are called from Python, each with one signature, so a process compiles
+(or loads) at most these two.
 """
 
 from __future__ import annotations
 
 import numpy as np
 from numba import njit
-from numba.core import cgutils, types
-from numba.extending import intrinsic
-from numba.np import linalg as numba_linalg
 
 HOT = {"cache": True, "nogil": True, "_nrt": False}
 """Options of the per-sample functions: without numba's reference counting (NRT), which
 would otherwise count every array passed to a helper (two atomic operations each, several
 times the cost of the arithmetic). They allocate nothing; callers pass work buffers."""
+INLINE = {**HOT, "inline": "always"}
+"""Helpers are inlined into their caller by numba itself: compiled once, inside the entry
+point, instead of once on their own and again in every caller (a cold compile takes
+about half the time)."""
 
 # supervisor stages (flexlink.control.supervisor.Stage)
 IDLE, STAGE1, BRAKE, STAGE2, DONE = 0, 1, 2, 3, 4
@@ -45,6 +48,11 @@ SLIP, LOCKED = 0, 1
 # plant_f: plant scalars
 P_NKM, P_FC, P_FS, P_VM_MAX, P_VP_MAX, P_WINDOW, P_HUB_PEA = 0, 1, 2, 3, 4, 5, 6
 P_SIZE = 7
+# model: what plant_matrices needs besides plant_f (FlexibleLinkPlant.matrices / output_matrices)
+MP_DRIVE_GAIN, MP_VISCOUS, MP_J0, MP_STRAIN_PEA, MP_LENGTH = 0, 1, 2, 3, 4
+MODEL_SIZE = 5
+# modal: per-mode rows (flatten.MODAL_FIELDS)
+L_OMEGA, L_ZETA, L_GAMMA, L_COUPLING, L_PEA, L_PHI_TIP = 0, 1, 2, 3, 4, 5
 # ctrl_f: controller scalars (C_MU_N is mu * N as the supervisor computes it)
 C_DECOUPLING, C_KP, C_VM_MAX, C_VP_MAX, C_MU_N, C_POS_TOL, C_DONE_V, C_TS = 0, 1, 2, 3, 4, 5, 6, 7
 C_SIZE = 8
@@ -73,7 +81,7 @@ SETPOINT_SLACK_S = 1e-12  # simulate() applies a set-point when t_sp <= t_k + 1e
 # ----------------------------------------------------------------------------- controller
 
 
-@njit(**HOT)
+@njit(**INLINE)
 def _sos_step(sos, state, row, u):
     """``SecondOrderSection.step``: transposed direct form II, state updated in place."""
     y = sos[row, 0] * u + state[row, 0]
@@ -84,7 +92,7 @@ def _sos_step(sos, state, row, u):
     return y
 
 
-@njit(**HOT)
+@njit(**INLINE)
 def _clip(value, limit):
     """``controller._clip``."""
     if value > limit:
@@ -94,7 +102,7 @@ def _clip(value, limit):
     return value
 
 
-@njit(**HOT)
+@njit(**INLINE)
 def _enter(state_i, stage):
     """``SupervisorState.enter``."""
     state_i[S_STAGE] = stage
@@ -105,7 +113,7 @@ def _enter(state_i, stage):
     state_i[S_QUIET] = 0
 
 
-@njit(**HOT)
+@njit(**INLINE)
 def window_sum(window, head, length, capacity, compensated):
     """Python's ``sum(list)`` of the ring buffer, oldest first (Neumaier-compensated on Python >= 3.12)."""
     total = 0.0
@@ -130,7 +138,7 @@ def window_sum(window, head, length, capacity, compensated):
     return total
 
 
-@njit(**HOT)
+@njit(**INLINE)
 def _motor_settled(ctrl_f, ctrl_i, state_i, window, V_m):
     """``Supervisor.motor_settled``, eq. (20): mean of the last N ``|V_m|`` <= mu."""
     n = ctrl_i[K_N]
@@ -150,7 +158,7 @@ def _motor_settled(ctrl_f, ctrl_i, state_i, window, V_m):
     return window_sum(window, head, length, n, ctrl_i[K_COMPENSATED]) <= ctrl_f[C_MU_N]
 
 
-@njit(**HOT)
+@njit(**INLINE)
 def _should_switch(ctrl_f, ctrl_i, state_i, window, V_m, position_error_rad, v_tip_valid):
     """``Supervisor.should_switch``: eq. (20) alone (paper) or held near the target (guarded)."""
     settled = _motor_settled(ctrl_f, ctrl_i, state_i, window, V_m)
@@ -163,7 +171,7 @@ def _should_switch(ctrl_f, ctrl_i, state_i, window, V_m, position_error_rad, v_t
     return state_i[S_HOLD] >= ctrl_i[K_HOLD]
 
 
-@njit(**HOT)
+@njit(**INLINE)
 def _vibration_gone(ctrl_f, ctrl_i, state_i, v_tip, valid):
     """``Supervisor.vibration_gone``."""
     if valid and abs(v_tip) <= ctrl_f[C_DONE_V]:
@@ -173,7 +181,7 @@ def _vibration_gone(ctrl_f, ctrl_i, state_i, v_tip, valid):
     return state_i[S_QUIET] >= ctrl_i[K_DONE_HOLD] or state_i[S_SAMPLES] >= ctrl_i[K_TIMEOUT]
 
 
-@njit(**HOT)
+@njit(**INLINE)
 def set_reference(state_f, state_i, theta_t_ref_rad):
     """``TwoStageController.set_reference``."""
     if state_i[S_STAGE] == STAGE1 and not state_i[S_NEWREF]:
@@ -184,7 +192,7 @@ def set_reference(state_f, state_i, theta_t_ref_rad):
         state_i[S_NEWREF] = 1
 
 
-@njit(**HOT)
+@njit(**INLINE)
 def controller_step(sos, ctrl_f, ctrl_i, sos_state, window, state_f, state_i, theta_m, gamma_coup, v_tip, valid):
     """``TwoStageController.step`` -> ``(V_m, V_p, brake, stage)``."""
     if state_i[S_NEWREF]:
@@ -231,86 +239,42 @@ def controller_step(sos, ctrl_f, ctrl_i, sos_state, window, state_f, state_i, th
 # ----------------------------------------------------------------------------- plant
 
 
-@intrinsic
-def _gemv(typingctx, matrix, vector, out):
-    """``out = matrix @ vector`` through numba's BLAS binding, the one ``np.dot`` uses (no NRT needed)."""
-    numba_linalg.ensure_blas()
-    if not (isinstance(matrix, types.Array) and matrix.layout == "C" and matrix.ndim == 2):
-        raise TypeError("_gemv needs a C-contiguous 2-d matrix")
+@njit(**INLINE)
+def _propagate(phis_t, gams, regime_set, level, x, V_m, V_p, gamma_f, out):
+    """``out = Phi_level @ x + Gamma_level @ [V_m, V_p, gamma_f]``, rows summed left to right.
 
-    def codegen(context, builder, sig, args):
-        mat = context.make_array(sig.args[0])(context, builder, args[0])
-        vec = context.make_array(sig.args[1])(context, builder, args[1])
-        res = context.make_array(sig.args[2])(context, builder, args[2])
-        shapes = cgutils.unpack_tuple(builder, mat.shape)
-        numba_linalg.call_xxgemv(context, builder, True, sig.args[0], shapes, mat.data, vec.data, res.data)
-        return context.get_dummy_value()
-
-    return types.none(matrix, vector, out), codegen
-
-
-@njit(**HOT)
-def _propagate(phis, gams, regime_set, level, x, V_m, V_p, gamma_f, out, work, blas):
-    """``out = Phi_level @ x + Gamma_level @ [V_m, V_p, gamma_f]``.
-
-    ``blas``: the BLAS products of ``np.dot``, bit-identical to ``HybridStepper``'s numpy
-    products; otherwise plain loops, each row summed left to right, four rows at a time.
+    ``phis_t[regime_set, level]`` is ``Phi^T``: column ``j`` of ``Phi`` is contiguous,
+    so ``out += Phi[:, j] x_j`` for ``j = 0..n-1`` runs over all rows at once.
     """
     n = x.shape[0]
-    if blas:
-        u = work[2, :3]
-        u[0] = V_m
-        u[1] = V_p
-        u[2] = gamma_f
-        _gemv(phis[regime_set, level], x, work[0])
-        _gemv(gams[regime_set, level], u, work[1])
+    x0 = x[0]
+    for i in range(n):
+        out[i] = phis_t[regime_set, level, 0, i] * x0
+    for j in range(1, n):
+        xj = x[j]
         for i in range(n):
-            out[i] = work[0, i] + work[1, i]
-        return
-    i = 0
-    while i + 4 <= n:
-        a0 = 0.0
-        a1 = 0.0
-        a2 = 0.0
-        a3 = 0.0
-        for j in range(n):
-            xj = x[j]
-            a0 += phis[regime_set, level, i, j] * xj
-            a1 += phis[regime_set, level, i + 1, j] * xj
-            a2 += phis[regime_set, level, i + 2, j] * xj
-            a3 += phis[regime_set, level, i + 3, j] * xj
-        out[i] = a0
-        out[i + 1] = a1
-        out[i + 2] = a2
-        out[i + 3] = a3
-        i += 4
-    while i < n:
-        a0 = 0.0
-        for j in range(n):
-            a0 += phis[regime_set, level, i, j] * x[j]
-        out[i] = a0
-        i += 1
+            out[i] += phis_t[regime_set, level, j, i] * xj
     for i in range(n):
         g = gams[regime_set, level, i, 0] * V_m + gams[regime_set, level, i, 1] * V_p
         out[i] = out[i] + (g + gams[regime_set, level, i, 2] * gamma_f)
 
 
-@njit(**HOT)
+@njit(**INLINE)
 def _copy(src, dst):
     for i in range(src.shape[0]):
         dst[i] = src[i]
 
 
-@njit(**HOT)
+@njit(**INLINE)
 def _drive_torque(plant_f, coupling, x, V_m, V_p):
     """``HybridStepper.drive_torque``: ``n K_m V_m - Gamma_hub`` [N m]."""
-    acc = 0.0
-    for i in range(coupling.shape[0]):
+    acc = coupling[0] * x[2]
+    for i in range(1, coupling.shape[0]):
         acc += coupling[i] * x[2 + 2 * i]
     return plant_f[P_NKM] * V_m - (acc + plant_f[P_HUB_PEA] * V_p)
 
 
-@njit(**HOT)
+@njit(**INLINE)
 def _leave_rest(plant_f, coupling, x, V_m, V_p):
     torque = _drive_torque(plant_f, coupling, x, V_m, V_p)
     if abs(torque) > plant_f[P_FS]:
@@ -318,10 +282,10 @@ def _leave_rest(plant_f, coupling, x, V_m, V_p):
     return STUCK
 
 
-@njit(**HOT)
-def _advance_with_events(phis, gams, plant_f, coupling, x, x_try, work, blas, regime, V_m, V_p):
+@njit(**INLINE)
+def _advance_with_events(phis_t, gams, plant_f, coupling, x, x_try, regime, V_m, V_p):
     """``HybridStepper._advance_with_events``: regime changes bracketed on the dyadic grid."""
-    levels = phis.shape[1] - 1
+    levels = phis_t.shape[1] - 1
     full = 1 << levels
     fc = plant_f[P_FC]
     fs = plant_f[P_FS]
@@ -335,7 +299,7 @@ def _advance_with_events(phis, gams, plant_f, coupling, x, x_try, work, blas, re
         while s > 1:
             s >>= 1
             level -= 1
-        _propagate(phis, gams, LOCKED if regime == STUCK else SLIP, level, x, V_m, V_p, regime * fc, x_try, work, blas)
+        _propagate(phis_t, gams, LOCKED if regime == STUCK else SLIP, level, x, V_m, V_p, regime * fc, x_try)
         if regime == STUCK:
             event = abs(_drive_torque(plant_f, coupling, x_try, V_m, V_p)) > fs
         else:
@@ -358,8 +322,8 @@ def _advance_with_events(phis, gams, plant_f, coupling, x, x_try, work, blas, re
     return regime
 
 
-@njit(**HOT)
-def advance(phis, gams, plant_f, coupling, frictionless, x, x_try, work, blas, regime, V_m, V_p, braked):
+@njit(**INLINE)
+def advance(phis_t, gams, plant_f, coupling, frictionless, x, x_try, regime, V_m, V_p, braked):
     """``HybridStepper.advance`` in place on ``x``; returns the new regime."""
     vm_max = plant_f[P_VM_MAX]
     vp_max = plant_f[P_VP_MAX]
@@ -373,30 +337,31 @@ def advance(phis, gams, plant_f, coupling, frictionless, x, x_try, work, blas, r
         V_p = vp_max
     if braked:
         x[1] = 0.0
-        _propagate(phis, gams, LOCKED, 0, x, V_m, V_p, 0.0, x_try, work, blas)
+        _propagate(phis_t, gams, LOCKED, 0, x, V_m, V_p, 0.0, x_try)
         _copy(x_try, x)
         return STUCK
     if frictionless:
         new_regime = 1 if x[1] >= 0 else -1
-        _propagate(phis, gams, SLIP, 0, x, V_m, V_p, 0.0, x_try, work, blas)
+        _propagate(phis_t, gams, SLIP, 0, x, V_m, V_p, 0.0, x_try)
         _copy(x_try, x)
         return new_regime
     if regime == STUCK or x[1] == 0.0:
         regime = _leave_rest(plant_f, coupling, x, V_m, V_p)
         if regime == STUCK and x[1] != 0.0:
             x[1] = 0.0
-    return _advance_with_events(phis, gams, plant_f, coupling, x, x_try, work, blas, regime, V_m, V_p)
+    return _advance_with_events(phis_t, gams, plant_f, coupling, x, x_try, regime, V_m, V_p)
 
 
-@njit(cache=True, nogil=True)
-def dyadic_propagators(a, b, dt, phis, gams):
-    """ZOH propagators over ``dt / 2^k`` into ``phis[k]`` (n, n) and ``gams[k]`` (n, m), k = 0..levels.
+@njit(cache=True, nogil=True, inline="always")
+def dyadic_propagators(a, b, dt, phis_t, gams):
+    """ZOH propagators over ``dt / 2^k`` into ``phis_t[k]`` (``Phi_k^T``) and ``gams[k]`` (n, m), k = 0..levels.
 
-    ``E(h) = exp(M h) - I`` of the augmented ``M = [[A, B], [0, 0]]`` (only its top n
-    rows are non-zero): a Taylor series where ``|M h|_1 <= 1/2``, then
-    ``E(2h) = 2 E(h) + E(h)^2`` level by level, so ``Phi = I + E[:, :n]``, ``Gamma = E[:, n:]``.
+    ``flexlink.sim.propagators.dyadic_propagators`` in loops: ``E(h) = exp(M h) - I`` of
+    the augmented ``M = [[A, B], [0, 0]]`` (only its top n rows are non-zero), a Taylor
+    series where ``|M h|_1 <= 1/2``, then ``E(2h) = 2 E(h) + E(h)^2`` level by level, so
+    ``Phi = I + E[:, :n]``, ``Gamma = E[:, n:]`` (the same to rounding, not bit for bit).
     """
-    levels = phis.shape[0] - 1
+    levels = phis_t.shape[0] - 1
     n = a.shape[0]
     width = n + b.shape[1]
     h = dt / 2.0**levels
@@ -439,7 +404,7 @@ def dyadic_propagators(a, b, dt, phis, gams):
             k = levels - (step - extra)
             for i in range(n):
                 for j in range(n):
-                    phis[k, i, j] = e[i, j] + (1.0 if i == j else 0.0)
+                    phis_t[k, j, i] = e[i, j] + (1.0 if i == j else 0.0)
                 for j in range(n, width):
                     gams[k, i, j - n] = e[i, j]
             if k == 0:
@@ -456,7 +421,7 @@ def dyadic_propagators(a, b, dt, phis, gams):
 # ----------------------------------------------------------------------------- loop
 
 
-@njit(**HOT)
+@njit(**INLINE)
 def _nan_max(current, value):
     """Running ``np.max``: NaN wins."""
     if current != current:
@@ -466,32 +431,31 @@ def _nan_max(current, value):
     return current
 
 
-@njit(cache=True, nogil=True)
-def work_buffers(n_states, delay):
-    """Scratch arrays of ``run_case``: ``(x_try, work, outputs, pending V_m, V_p, brake)``."""
+def work_buffers(n_states: int, delay: int) -> tuple[np.ndarray, ...]:
+    """Scratch arrays of ``run_case``: ``(x_try, outputs, pending V_m, V_p, brake)`` (in Python)."""
     queue = max(delay, 1)
-    return (
-        np.zeros(n_states),
-        np.zeros((3, max(n_states, 4))),
-        np.zeros(4),
-        np.zeros(queue),
-        np.zeros(queue),
-        np.ones(queue, dtype=np.bool_),
-    )
+    return (np.zeros(n_states), np.zeros(4), np.zeros(queue), np.zeros(queue), np.ones(queue, dtype=np.bool_))
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _work_buffers(n_states, delay):
+    """``work_buffers`` inside the batch kernel (same types)."""
+    queue = max(delay, 1)
+    return (np.zeros(n_states), np.zeros(4), np.zeros(queue), np.zeros(queue), np.ones(queue, dtype=np.bool_))
 
 
 @njit(**HOT)
-def run_case(plant, ctrl, state, schedule, x, n_samples, delay, metric_q, blas, record, out, buffers):
+def run_case(plant, ctrl, state, schedule, x, n_samples, delay, metric_q, record, out, buffers):
     """One run of ``simulate`` with ideal sensors; ``x`` and the ``state`` arrays are updated in place.
 
-    ``plant = (phis, gams, c_out, d_vp, coupling, plant_f)`` (propagators ``[SLIP, LOCKED]``
-    by dyadic level), ``ctrl = (sos, ctrl_f, ctrl_i)``, ``state = (sos_state, window,
+    ``plant = (phis_t, gams, c_out, d_vp, coupling, plant_f)`` (propagators ``[SLIP, LOCKED]``
+    by dyadic level, ``Phi`` transposed), ``ctrl = (sos, ctrl_f, ctrl_i)``, ``state = (sos_state, window,
     state_f, state_i)``, ``schedule = (sp_t, sp_v)`` sorted set-points, ``out =
     (series_f, series_i, metrics)``: with ``record`` the signals go to ``series_f[R_*, k]``
     and ``series_i[R_*, k]``; the ``run_metrics`` fields always go to ``metrics[M_*]``.
     ``buffers`` from ``work_buffers(n, delay)``.
     """
-    phis, gams, c_out, d_vp, coupling, plant_f = plant
+    phis_t, gams, c_out, d_vp, coupling, plant_f = plant
     sos, ctrl_f, ctrl_i = ctrl
     sos_state, window, state_f, state_i = state
     sp_t, sp_v = schedule
@@ -500,7 +464,7 @@ def run_case(plant, ctrl, state, schedule, x, n_samples, delay, metric_q, blas, 
     ts = ctrl_f[C_TS]
     window_rad = plant_f[P_WINDOW]
     frictionless = plant_f[P_FC] == 0.0 and plant_f[P_FS] == 0.0
-    x_try, work, outputs, pending_vm, pending_vp, pending_brake = buffers
+    x_try, outputs, pending_vm, pending_vp, pending_brake = buffers
     for i in range(pending_vm.shape[0]):  # the rig sees zero voltages and the brake until the first command
         pending_vm[i] = 0.0
         pending_vp[i] = 0.0
@@ -534,19 +498,18 @@ def run_case(plant, ctrl, state, schedule, x, n_samples, delay, metric_q, blas, 
             set_reference(state_f, state_i, aim)
             next_sp += 1
         # outputs C x + D[:, 1] V_p (theta_m, Gamma_coup, theta_t, v_tip)
-        if blas:
-            _gemv(c_out, x, outputs)
-        else:
-            acc0 = 0.0
-            acc1 = 0.0
-            acc2 = 0.0
-            acc3 = 0.0
-            for j in range(n):
-                acc0 += c_out[0, j] * x[j]
-                acc1 += c_out[1, j] * x[j]
-                acc2 += c_out[2, j] * x[j]
-                acc3 += c_out[3, j] * x[j]
-            outputs[0], outputs[1], outputs[2], outputs[3] = acc0, acc1, acc2, acc3
+        x0 = x[0]
+        acc0 = c_out[0, 0] * x0
+        acc1 = c_out[1, 0] * x0
+        acc2 = c_out[2, 0] * x0
+        acc3 = c_out[3, 0] * x0
+        for j in range(1, n):
+            xj = x[j]
+            acc0 += c_out[0, j] * xj
+            acc1 += c_out[1, j] * xj
+            acc2 += c_out[2, j] * xj
+            acc3 += c_out[3, j] * xj
+        outputs[0], outputs[1], outputs[2], outputs[3] = acc0, acc1, acc2, acc3
         theta_m = outputs[0] + d_vp[0] * vp_applied
         gamma_coup = outputs[1] + d_vp[1] * vp_applied
         theta_t = outputs[2] + d_vp[2] * vp_applied
@@ -592,15 +555,13 @@ def run_case(plant, ctrl, state, schedule, x, n_samples, delay, metric_q, blas, 
             vm_applied, vp_applied, brake_applied = pending_vm[slot], pending_vp[slot], pending_brake[slot]
             pending_vm[slot], pending_vp[slot], pending_brake[slot] = V_m, V_p, brake
         regime = advance(
-            phis,
+            phis_t,
             gams,
             plant_f,
             coupling,
             frictionless,
             x,
             x_try,
-            work,
-            blas,
             regime,
             vm_applied,
             vp_applied,
@@ -628,11 +589,60 @@ def run_case(plant, ctrl, state, schedule, x, n_samples, delay, metric_q, blas, 
 # ----------------------------------------------------------------------------- batches
 
 
-@njit(cache=True, nogil=True)
-def _batch_case(case, row, batch, levels, metric_q, blas, record, out):
+@njit(cache=True, nogil=True, inline="always")
+def plant_matrices(model, modal, plant_f, m, locked, a, b):
+    """``FlexibleLinkPlant.matrices(locked)`` into zeroed ``a`` (n, n) and ``b`` (n, 3), operation for operation."""
+    n = 2 + 2 * m
+    j0 = model[MP_J0]
+    r = np.zeros(n)
+    s = np.zeros(3)
+    if not locked:
+        r[1] = -model[MP_VISCOUS]
+        for i in range(m):
+            r[2 + 2 * i] = -modal[L_COUPLING, i] / j0
+        s[0] = model[MP_DRIVE_GAIN]
+        s[1] = -plant_f[P_HUB_PEA] / j0
+        s[2] = -1.0 / j0
+        a[0, 1] = 1.0
+        for j in range(n):
+            a[1, j] = r[j]
+        for j in range(3):
+            b[1, j] = s[j]
+    for i in range(m):
+        q = 2 + 2 * i
+        dq = q + 1
+        w = modal[L_OMEGA, i]
+        g = modal[L_GAMMA, i]
+        a[q, dq] = 1.0
+        a[dq, q] -= w * w
+        a[dq, dq] -= 2.0 * modal[L_ZETA, i] * w
+        for j in range(n):
+            a[dq, j] -= g * r[j]
+        for j in range(3):
+            b[dq, j] -= g * s[j]
+        b[dq, 1] += modal[L_PEA, i]
+
+
+@njit(cache=True, nogil=True, inline="always")
+def output_matrices(model, modal, plant_f, m, c_out, d_vp):
+    """``FlexibleLinkPlant.output_matrices``: ``c_out`` (4, n) zeroed, ``d_vp`` the V_p column of D."""
+    c_out[0, 0] = 1.0
+    c_out[2, 0] = 1.0
+    for i in range(m):
+        c_out[1, 2 + 2 * i] = modal[L_COUPLING, i]
+        c_out[2, 2 + 2 * i] = modal[L_PHI_TIP, i] / model[MP_LENGTH]
+        c_out[3, 3 + 2 * i] = modal[L_PHI_TIP, i]
+    d_vp[0] = 0.0
+    d_vp[1] = plant_f[P_HUB_PEA] + model[MP_STRAIN_PEA]
+    d_vp[2] = 0.0
+    d_vp[3] = 0.0
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _batch_case(case, row, batch, levels, metric_q, record, out):
     """Case ``case`` of a padded batch (``flexlink.sim.flatten.FlatBatch``) into row ``row`` of ``out``."""
     plants, controllers, references, cases = batch
-    n_modes, a_mats, b_mats, c_outs, d_vps, couplings, plant_fs = plants
+    n_modes, models, modals, plant_fs = plants
     sos_all, ctrl_fs, ctrl_is, sos_states, windows, state_fs, state_is = controllers
     sp_ts, sp_vs, n_sps = references
     plant_idx, ctrl_idx, ref_idx, delays, n_samples = cases
@@ -642,24 +652,29 @@ def _batch_case(case, row, batch, levels, metric_q, blas, record, out):
     r = ref_idx[case]
     m = n_modes[p]
     n = 2 + 2 * m
-    phis = np.empty((2, levels + 1, n, n))
-    gams = np.empty((2, levels + 1, n, b_mats.shape[3]))
+    phis_t = np.empty((2, levels + 1, n, n))
+    gams = np.empty((2, levels + 1, n, 3))
+    modal = modals[p, :, :m].copy()
     for regime_set in (SLIP, LOCKED):
-        a = a_mats[p, regime_set, :n, :n].copy()
-        b = b_mats[p, regime_set, :n, :].copy()
-        dyadic_propagators(a, b, ctrl_fs[c, C_TS], phis[regime_set], gams[regime_set])
-    plant = (phis, gams, c_outs[p, :, :n].copy(), d_vps[p].copy(), couplings[p, :m].copy(), plant_fs[p].copy())
+        a = np.zeros((n, n))
+        b = np.zeros((n, 3))
+        plant_matrices(models[p], modal, plant_fs[p], m, regime_set == LOCKED, a, b)
+        dyadic_propagators(a, b, ctrl_fs[c, C_TS], phis_t[regime_set], gams[regime_set])
+    c_out = np.zeros((4, n))
+    d_vp = np.zeros(4)
+    output_matrices(models[p], modal, plant_fs[p], m, c_out, d_vp)
+    plant = (phis_t, gams, c_out, d_vp, modal[L_COUPLING].copy(), plant_fs[p].copy())
     ctrl = (sos_all[c].copy(), ctrl_fs[c].copy(), ctrl_is[c].copy())
     state = (sos_states[c].copy(), windows[c].copy(), state_fs[c].copy(), state_is[c].copy())
     schedule = (sp_ts[r, : n_sps[r]].copy(), sp_vs[r, : n_sps[r]].copy())
     row_out = (series_f[row] if record else series_f[0], series_i[row] if record else series_i[0], metrics[row])
-    buffers = work_buffers(n, delays[case])
+    buffers = _work_buffers(n, delays[case])
     x = np.zeros(n)
-    run_case(plant, ctrl, state, schedule, x, n_samples[case], delays[case], metric_q, blas, record, row_out, buffers)
+    run_case(plant, ctrl, state, schedule, x, n_samples[case], delays[case], metric_q, record, row_out, buffers)
 
 
 @njit(cache=True, nogil=True)
-def run_cases(lo, hi, offset, batch, levels, metric_q, blas, record, out):
+def run_cases(lo, hi, offset, batch, levels, metric_q, record, out):
     """Cases ``lo..hi-1`` one after the other into rows ``case - offset`` (threads run disjoint ranges)."""
     for case in range(lo, hi):
-        _batch_case(case, case - offset, batch, levels, metric_q, blas, record, out)
+        _batch_case(case, case - offset, batch, levels, metric_q, record, out)
