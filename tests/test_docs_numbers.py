@@ -66,6 +66,15 @@ def test_design_doc_position_tolerance():
     assert paper_mrad * 1e-3 == pytest.approx(paper_controller_parameters().switching.position_tol_rad)
 
 
-def test_settling_tolerance_quoted_in_the_docs():
-    quoted = re.findall(r"settles \(([0-9.]+) mrad\)", (DOCS / "design.md").read_text())
-    assert quoted and all(float(q) * 1e-3 == pytest.approx(SETTLING_TOL_RAD) for q in quoted)
+def test_settling_definition_quoted_in_the_docs():
+    """"Settled means |theta_t - theta_t*| <= X mrad and |v_tip| <= Y m/s" wherever a user reads it."""
+    from flexlink.analysis.moves import TIP_REST_M_S
+    from flexlink.sim.settling import TIP_SPEED_TOL_M_S, TIP_TOL_RAD
+
+    pattern = r"theta_t\*?\|? <= ([0-9.]+) mrad`? and `?\|v_tip\| <= ([0-9.e-]+) m/s"
+    texts = [(DOCS.parent / "README.md").read_text(), (DOCS / "studio.md").read_text()]
+    quoted = [q for text in texts for q in re.findall(pattern, text)]
+    assert len(quoted) >= 2, "the settling definition is quoted in the README and docs/studio.md"
+    for mrad, speed in quoted:
+        assert float(mrad) * 1e-3 == pytest.approx(TIP_TOL_RAD) == pytest.approx(SETTLING_TOL_RAD)
+        assert float(speed) == pytest.approx(TIP_SPEED_TOL_M_S) == pytest.approx(TIP_REST_M_S)

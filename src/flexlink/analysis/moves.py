@@ -19,6 +19,7 @@ import numpy as np
 
 from flexlink.sim.metrics import SETTLING_TOL_RAD
 from flexlink.sim.result import SimulationResult
+from flexlink.sim.settling import TIP_SPEED_TOL_M_S
 
 
 @dataclass(frozen=True)
@@ -37,8 +38,8 @@ class MoveMetrics:
         return {k: (v if math.isfinite(v) else None) for k, v in asdict(self).items()}
 
 
-TIP_REST_M_S = 3e-4
-"""``|v_tip|`` below which a settled tip counts as at rest [m/s]."""
+TIP_REST_M_S = TIP_SPEED_TOL_M_S
+"""``|v_tip|`` below which a settled tip counts as at rest [m/s] (``sim.settling``'s definition)."""
 
 
 def _settling(
