@@ -98,9 +98,16 @@ def _mode_damping(
     return tuple(out)
 
 
-def _check_sampled(sampled: tuple[SampledLoop, SampledLoop], ts: float, fast_pole_rad_s: float) -> None:
+MARGINAL_RADIUS = 1.0 + 1e-6
+"""Before the search the probe's gains are ~0, so an undamped mode (zeta = 0) sits on |z| = 1 (to ~1e-7 per
+sample, an e-fold in hours): allowed there; the designed loops are checked strictly afterwards."""
+
+
+def _check_sampled(
+    sampled: tuple[SampledLoop, SampledLoop], ts: float, fast_pole_rad_s: float, marginal_ok: bool = False
+) -> None:
     for loop in sampled:
-        if not loop.stable:
+        if not (loop.stable or (marginal_ok and loop.spectral_radius <= MARGINAL_RADIUS)):
             raise DesignError(
                 f"the sampled {loop.name} loop is unstable at Ts = {ts:g} s (spectral radius "
                 f"{loop.spectral_radius:.6f}): sample faster or ask for slower poles"
@@ -178,7 +185,7 @@ def design_controller(
         V_m_max=plant.motor.V_m_max,
         V_p_max=plant.V_p_max,
     )
-    _check_sampled(sampled_loops(plant, probe), ts, servo.fast_pole_rad_s)
+    _check_sampled(sampled_loops(plant, probe), ts, servo.fast_pole_rad_s, marginal_ok=True)
     fixed_outer = None if spec.outer_Kc is None else (spec.outer_Kc, spec.outer_lambda)
     move = None
     if fixed_outer is None and spec.outer_constraint == "paper":
