@@ -22,5 +22,10 @@ def save_controller(designer: LiveDesigner, knobs: Knobs, path: str | Path) -> P
         f"saved by flexlink studio for model {designer.name!r}; scenario set-points {knobs.setpoints!r}, "
         f"duration {knobs.duration_s:g} s, payload scale {knobs.payload_scale:g}"
     )
-    save_controller_parameters(params, out, header)
+    model = None
+    if designer.extras is not None:
+        from flexlink.config.fingerprint import model_tag
+
+        model = model_tag(designer.ident, designer.extras)
+    save_controller_parameters(params, out, header, model=model)
     return out

@@ -124,7 +124,11 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     header = f"tuned by flexlink tune for model {extras.name} (seed {args.seed}, {result.n_simulations} simulations)"
-    save_controller_parameters(result.best_parameters, out / "controller.toml", header=header)
+    from flexlink.config.fingerprint import model_tag
+
+    save_controller_parameters(
+        result.best_parameters, out / "controller.toml", header=header, model=model_tag(ident, extras)
+    )
     data = report.report_dict(result, checks, elapsed)
     figures: list[str] = []
     if not args.no_figures:
