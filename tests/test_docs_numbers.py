@@ -67,7 +67,7 @@ def test_design_doc_position_tolerance():
 
 
 def test_settling_definition_quoted_in_the_docs():
-    """The settling definition ("Settled means |theta_t - theta_t*| <= X mrad and |v_tip| <= Y m/s") matches the code wherever a user reads it."""
+    """The settling definition a user reads (README, studio docs) is the code's: X mrad and Y m/s."""
     from flexlink.analysis.moves import TIP_REST_M_S
     from flexlink.sim.settling import TIP_SPEED_TOL_M_S, TIP_TOL_RAD
 
