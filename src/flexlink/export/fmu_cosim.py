@@ -15,9 +15,7 @@ import shutil
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
-from flexlink.sim.result import SimulationResult
+from flexlink.sim.result import RunRecord, SimulationResult
 from flexlink.sim.simulator import SetPoints, normalise_setpoints
 
 
@@ -77,8 +75,7 @@ def cosimulate(
         if abs(rig.step_s - ts) > 1e-12 * ts:
             raise ValueError(f"the rig FMU steps {rig.step_s} s, the controller {ts} s: export them with one Ts")
         n = round(duration_s / ts) + 1
-        rec = {k: np.zeros(n) for k in ("theta_m", "theta_t", "gamma_coup", "v_tip", "V_m", "V_p", "ref")}
-        valid, brake, stage = np.zeros(n, bool), np.zeros(n, bool), np.zeros(n, np.int8)
+        rec = RunRecord(n)
         next_sp, aim = 0, setpoints[0][1]
         for k in range(n):
             t = k * ts
@@ -94,14 +91,7 @@ def cosimulate(
             V_m, V_p = ctrl.real("V_m", "V_p")
             (b,) = ctrl.boolean("brake")
             (st,) = ctrl.integer("stage")
-            rec["theta_m"][k], rec["theta_t"][k], rec["gamma_coup"][k], rec["v_tip"][k] = (
-                theta_m,
-                theta_t,
-                gamma_coup,
-                v_tip,
-            )
-            rec["V_m"][k], rec["V_p"][k], rec["ref"][k] = V_m, V_p, aim
-            valid[k], brake[k], stage[k] = ok, b, st
+            rec.store(k, theta_m, theta_t, gamma_coup, v_tip, ok, V_m, V_p, b, st, aim)
             ctrl.slave.doStep(currentCommunicationPoint=t, communicationStepSize=ts)
             rig.set_real(V_m=V_m, V_p=V_p)
             rig.set_boolean(brake=b)
@@ -109,17 +99,4 @@ def cosimulate(
     finally:
         ctrl.close()
         rig.close()
-    return SimulationResult(
-        t=np.arange(n) * ts,
-        theta_m=rec["theta_m"],
-        theta_t=rec["theta_t"],
-        gamma_coup=rec["gamma_coup"],
-        v_tip=rec["v_tip"],
-        v_tip_valid=valid,
-        V_m=rec["V_m"],
-        V_p=rec["V_p"],
-        brake=brake,
-        stage=stage,
-        reference=rec["ref"],
-        sample_time_s=ts,
-    )
+    return rec.result(ts)

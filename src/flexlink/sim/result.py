@@ -69,3 +69,48 @@ class SimulationResult:
             "brake": self.brake.astype(int),
             "stage": self.stage.astype(int),
         }
+
+
+class RunRecord:
+    """The series of a run being stepped sample by sample (``simulate_reference``, an FMU master).
+
+    ``store`` writes sample ``k``; ``result`` hands the arrays over as a ``SimulationResult``.
+    """
+
+    FLOATS = ("theta_m", "theta_t", "gamma_coup", "v_tip", "V_m", "V_p", "reference")
+
+    def __init__(self, n_samples: int) -> None:
+        self.floats = {name: np.zeros(n_samples) for name in self.FLOATS}
+        self.v_tip_valid = np.zeros(n_samples, dtype=bool)
+        self.brake = np.zeros(n_samples, dtype=bool)
+        self.stage = np.zeros(n_samples, dtype=np.int8)
+
+    def store(
+        self,
+        k: int,
+        theta_m: float,
+        theta_t: float,
+        gamma_coup: float,
+        v_tip: float,
+        v_tip_valid: bool,
+        V_m: float,
+        V_p: float,
+        brake: bool,
+        stage: int,
+        reference: float,
+    ) -> None:
+        f = self.floats
+        f["theta_m"][k], f["theta_t"][k], f["gamma_coup"][k], f["v_tip"][k] = theta_m, theta_t, gamma_coup, v_tip
+        f["V_m"][k], f["V_p"][k], f["reference"][k] = V_m, V_p, reference
+        self.v_tip_valid[k], self.brake[k], self.stage[k] = v_tip_valid, brake, stage
+
+    def result(self, sample_time_s: float) -> SimulationResult:
+        n = self.stage.size
+        return SimulationResult(
+            t=np.arange(n) * sample_time_s,
+            v_tip_valid=self.v_tip_valid,
+            brake=self.brake,
+            stage=self.stage,
+            sample_time_s=sample_time_s,
+            **self.floats,
+        )

@@ -21,7 +21,7 @@ import numpy as np
 from flexlink.control.controller import Measurement, TwoStageController
 from flexlink.model.plant import FlexibleLinkPlant
 from flexlink.sim.propagators import row_sums
-from flexlink.sim.result import SimulationResult
+from flexlink.sim.result import RunRecord, SimulationResult
 from flexlink.sim.stepper import STUCK, HybridStepper
 
 SetPoints = float | Sequence[tuple[float, float]]
@@ -193,10 +193,7 @@ def simulate_reference(
         sensors = IdealSensors(plant.vibrometer_window_rad)
     pending: deque[tuple[float, float, bool]] = deque([(0.0, 0.0, True)] * int(command_delay_samples))
 
-    rec = {name: np.zeros(n_samples) for name in ("theta_m", "theta_t", "gamma_coup", "v_tip", "V_m", "V_p", "ref")}
-    valid = np.zeros(n_samples, dtype=bool)
-    brake = np.zeros(n_samples, dtype=bool)
-    stage = np.zeros(n_samples, dtype=np.int8)
+    rec = RunRecord(n_samples)
     regime = STUCK
     next_sp = 0
     aim = setpoints[0][1]
@@ -210,29 +207,9 @@ def simulate_reference(
         theta_m, gamma_coup, theta_t, v_tip = row_sums(c_out, x) + d_out[:, 1] * V_p_applied
         meas = sensors.measure(k, theta_m, gamma_coup, theta_t, v_tip, aim)
         cmd = controller.step(meas)
-        rec["theta_m"][k], rec["theta_t"][k], rec["gamma_coup"][k], rec["v_tip"][k] = (
-            theta_m,
-            theta_t,
-            gamma_coup,
-            v_tip,
-        )
-        rec["V_m"][k], rec["V_p"][k], rec["ref"][k] = cmd.V_m, cmd.V_p, aim
-        valid[k], brake[k], stage[k] = meas.v_tip_valid, cmd.brake, cmd.stage
+        rec.store(k, theta_m, theta_t, gamma_coup, v_tip, meas.v_tip_valid, cmd.V_m, cmd.V_p, cmd.brake, cmd.stage, aim)
         pending.append((cmd.V_m, cmd.V_p, cmd.brake))
         V_m_applied, V_p_applied, brake_applied = pending.popleft()
         x, regime = stepper.advance(x, regime, V_m_applied, V_p_applied, brake_applied)
         V_p_applied = min(max(V_p_applied, -plant.V_p_max), plant.V_p_max)  # what the amplifier delivers
-    return SimulationResult(
-        t=np.arange(n_samples) * ts,
-        theta_m=rec["theta_m"],
-        theta_t=rec["theta_t"],
-        gamma_coup=rec["gamma_coup"],
-        v_tip=rec["v_tip"],
-        v_tip_valid=valid,
-        V_m=rec["V_m"],
-        V_p=rec["V_p"],
-        brake=brake,
-        stage=stage,
-        reference=rec["ref"],
-        sample_time_s=ts,
-    )
+    return rec.result(ts)
