@@ -22,14 +22,13 @@ def design_defaults(ident, plant, spec) -> ControllerParameters:
     return design_controller(ident, plant, spec).parameters
 
 
-def _physical(model: str | Path):
-    from flexlink.config.model_file import _is_physical_file
-
+def _physical(model: str | Path, extras):
+    """The physical parameters behind the model: the paper's calibrated link, or a physical-parameter file's."""
     if isinstance(model, str) and model == "paper":
         from flexlink.model.calibrate import paper_physical_parameters
 
         return paper_physical_parameters()
-    if _is_physical_file(Path(model)):
+    if extras.rig is not None:  # resolve_model read a physical-parameter file
         from flexlink.model.physical_file import load_physical_parameters
 
         return load_physical_parameters(model)
@@ -48,7 +47,7 @@ def load_designer(model: str | Path = "paper", controller: str | Path | None = N
     else:
         defaults = design_defaults(ident, plant, extras.design)
     name = model if isinstance(model, str) and model == "paper" else Path(model).stem
-    designer = LiveDesigner(ident, plant, defaults, physical=_physical(model), name=str(name))
+    designer = LiveDesigner(ident, plant, defaults, physical=_physical(model, extras), name=str(name))
     designer.model_source = str(model)
     designer.theta_max_rad = extras.limits.theta_max_rad
     designer.extras = extras
