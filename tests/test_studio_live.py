@@ -14,10 +14,11 @@ from scipy import signal
 import flexlink as fl
 from flexlink.config.controller_file import load_controller_parameters
 from flexlink.control.paper import paper_controller_parameters
+from flexlink.design.piezo import bandpass
 from flexlink.model.calibrate import paper_physical_parameters
 from flexlink.sim.result import SimulationResult
 from flexlink.studio.files import save_controller
-from flexlink.studio.live import LiveDesigner, bandpass_scaled
+from flexlink.studio.live import LiveDesigner
 from flexlink.studio.moves import move_metrics, parse_setpoints
 from flexlink.studio.server import _authorised
 
@@ -71,7 +72,7 @@ def test_stage1_poles_match_the_python_control_interconnection(designer) -> None
 @pytest.mark.parametrize("factor", [0.5, 1.0, 1.7])
 def test_bandwidth_factor_sets_the_half_power_bandwidth(factor: float) -> None:
     w = 43.0
-    num, den = bandpass_scaled(w, -1.0, factor)
+    num, den = bandpass(w, -1.0, factor)
     freqs = np.linspace(1e-3, 5 * w, 400_001)
     _, resp = signal.freqs(num, den, worN=freqs)
     mag = np.abs(resp)

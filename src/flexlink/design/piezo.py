@@ -39,15 +39,17 @@ PAPER_KP = 153.0
 MODE, FILTER = 10, 100  # group labels: MODE + i, FILTER + i
 
 
-def bandpass(omega_rad_s: float, sign: float) -> tuple[tuple[float, float], tuple[float, float, float]]:
-    """``F(s) = sign B s / (s^2 + B s + w^2 - B^2/4)``, ``B = w / sqrt(2)`` (eqs. 18-19)."""
-    bw = omega_rad_s / math.sqrt(2.0)
+def bandpass(
+    omega_rad_s: float, sign: float, bandwidth_factor: float = 1.0
+) -> tuple[tuple[float, float], tuple[float, float, float]]:
+    """``F(s) = sign B s / (s^2 + B s + w^2 - B^2/4)``, ``B = f w / sqrt(2)`` (eqs. 18-19: ``f = 1``)."""
+    bw = bandwidth_factor * omega_rad_s / math.sqrt(2.0)
     return (math.copysign(bw, sign), 0.0), (1.0, bw, omega_rad_s**2 - bw * bw / 4.0)
 
 
-def bandpass_bank(ident: IdentifiedLink, kp: float = 0.0) -> PiezoParameters:
+def bandpass_bank(ident: IdentifiedLink, kp: float = 0.0, bandwidth_factor: float = 1.0) -> PiezoParameters:
     """One band-pass per identified mode (eqs. 18-19, signs from the piezo gains), gain ``kp``."""
-    filters = tuple(bandpass(math.sqrt(m.piezo_den[2]), m.piezo_gain) for m in ident.modes)
+    filters = tuple(bandpass(math.sqrt(m.piezo_den[2]), m.piezo_gain, bandwidth_factor) for m in ident.modes)
     return PiezoParameters(filters=filters, kp=kp)
 
 

@@ -35,7 +35,7 @@ from flexlink.control.parameters import (
     PiezoParameters,
 )
 from flexlink.design.outer import FIRST, Stage1Poles
-from flexlink.design.piezo import stage2_matrix
+from flexlink.design.piezo import bandpass_bank, stage2_matrix
 from flexlink.design.servo import design_servo
 from flexlink.design.tracking import damping_ratio
 from flexlink.model.identified import IdentifiedLink
@@ -145,16 +145,9 @@ class Band:
     truth: Badges | None = None
 
 
-def bandpass_scaled(omega_rad_s: float, sign: float, factor: float) -> tuple[tuple[float, float], tuple[float, ...]]:
-    """Eq. (19)'s band-pass with bandwidth ``B = factor w / sqrt(2)``; ``factor = 1`` is eq. (19)."""
-    bw = factor * omega_rad_s / math.sqrt(2.0)
-    return (math.copysign(bw, sign), 0.0), (1.0, bw, omega_rad_s**2 - bw * bw / 4.0)
-
-
 def filter_parameters(ident: IdentifiedLink, factor: float, kp: float) -> PiezoParameters:
-    """One band-pass per mode, signs from the piezo gains (eq. 18), scaled bandwidth."""
-    filters = tuple(bandpass_scaled(math.sqrt(m.piezo_den[2]), m.piezo_gain, factor) for m in ident.modes)
-    return PiezoParameters(filters=filters, kp=kp)
+    """One band-pass per mode, signs from the piezo gains (eq. 18), bandwidth scaled by ``factor``."""
+    return bandpass_bank(ident, kp, factor)
 
 
 class LiveDesigner:
