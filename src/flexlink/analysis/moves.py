@@ -17,9 +17,9 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from flexlink.sim.metrics import SETTLING_TOL_RAD
+from flexlink.sim.metrics import SETTLING_TOL_RAD, settling_time_s
 from flexlink.sim.result import SimulationResult
-from flexlink.sim.settling import TIP_SPEED_TOL_M_S
+from flexlink.sim.settling import TIP_SPEED_TOL_M_S, tip_settling_time_s
 
 
 @dataclass(frozen=True)
@@ -48,18 +48,12 @@ def _settling(
     target: float,
     start_s: float,
     tol_rad: float,
-    v_tip: np.ndarray | None = None,
-    v_tip_tol_m_s: float | None = None,
+    v_tip: np.ndarray,
+    v_tip_tol_m_s: float | None,
 ) -> float:
-    bad = np.abs(theta_t - target) > tol_rad
-    if v_tip_tol_m_s is not None and v_tip is not None:
-        bad |= np.abs(v_tip) > v_tip_tol_m_s
-    outside = np.flatnonzero(bad)
-    if outside.size == 0:
-        return 0.0
-    if outside[-1] == t.size - 1:
-        return math.nan
-    return float(t[outside[-1] + 1] - start_s)
+    if v_tip_tol_m_s is None:
+        return settling_time_s(t, theta_t, target, start_s, tol_rad)
+    return tip_settling_time_s(t, theta_t, v_tip, target, start_s, tol_rad, v_tip_tol_m_s)
 
 
 def move_metrics(
