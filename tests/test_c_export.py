@@ -20,6 +20,7 @@ import pytest
 
 from flexlink.control.controller import Measurement, TwoStageController
 from flexlink.control.paper import paper_controller_parameters
+from flexlink.control.parameters import ReferenceProfile
 from flexlink.control.safety import RigReading, SafetyConfig
 from flexlink.control.supervisor import Stage
 from flexlink.export import commands, export_c
@@ -249,6 +250,26 @@ def test_setpoint_changes_guarded_rule_without_stage2(lib_no_stage2):
     py = replay_python(params, meas, events, stage2_enabled=False)
     assert Stage.STAGE2 not in {p.stage for p in py} and Stage.DONE in {p.stage for p in py}
     assert_same_commands(py, replay_c(lib_no_stage2, meas, events))
+
+
+PROFILED = replace(paper_controller_parameters(), reference=ReferenceProfile(0.4175))
+
+
+@pytest.fixture(scope="module")
+def lib_profiled(tmp_path_factory):
+    return _build(tmp_path_factory, "profiled", PROFILED)
+
+
+def test_reference_profile_and_retargets_match_python(lib_profiled):
+    # a retarget in the middle of the profile, a new move after the switch, one at rest
+    ref = [(0.0, 0.5), (0.2, 0.3), (5.0, -0.2), (5.1, -0.2), (9.0, 0.1)]
+    meas, events, res = closed_loop(PROFILED, ref, 12.0)
+    py = replay_python(PROFILED, meas, events)
+    assert np.array_equal([p.V_m for p in py], res.V_m)
+    assert sum(1 for a, b in zip(py, py[1:]) if b.stage == Stage.BRAKE and a.stage != Stage.BRAKE) >= 2
+    c = replay_c(lib_profiled, meas, events)
+    assert [p.V_m for p in py] == [x[0] for x in c]  # bit for bit
+    assert_same_commands(py, c)
 
 
 def _chirp(n, f0, f1, ts):

@@ -23,6 +23,8 @@ Layout::
     [[piezo.filter]]   num, den          (one per mode, descending powers of s)
     [switching]        N, mu, rule, position_tol_rad, hold_s, brake_s, done_v_tip_m_s,
                        done_hold_s, stage2_timeout_s
+    [reference]        move_time_s (optional, default 0: the set-point is a step;
+                       ``flexlink.control.reference``)
     [discrete.outer], [discrete.c1], [discrete.c2], [[discrete.filter]]:  b0, b1, b2, a1, a2
     [model]            name, fingerprint (optional: the model it was designed for,
                        ``flexlink.config.fingerprint``)
@@ -44,6 +46,7 @@ from flexlink.control.parameters import (
     ControllerParameters,
     OuterLoopParameters,
     PiezoParameters,
+    ReferenceProfile,
     ServoParameters,
     SwitchingParameters,
 )
@@ -65,6 +68,7 @@ _TOP_KEYS = (
     "outer",
     "piezo",
     "switching",
+    "reference",
     "discrete",
     "model",
     "safety",
@@ -114,6 +118,8 @@ def controller_text(params: ControllerParameters, header: str = "", model: Model
     for f in fields(SwitchingParameters):
         value = getattr(params.switching, f.name)
         w.value(f.name, int(value) if f.name == "N" else value)
+    w.table("reference", "how a new set-point reaches stage 1: 0 s is a step, T > 0 a minimum-jerk move of T s")
+    w.value("move_time_s", params.reference.move_time_s)
     blocks = discrete_blocks(params)
     w.blank()
     w.comment(
@@ -161,6 +167,14 @@ def _switching(reader: TableReader | None) -> SwitchingParameters:
         else:
             values[name] = reader.number(name)
     return _checked(reader, lambda: SwitchingParameters(**values), "invalid switching parameters")
+
+
+def _reference(reader: TableReader | None) -> ReferenceProfile:
+    if reader is None:
+        return ReferenceProfile()
+    reader.check_keys(("move_time_s",))
+    move_time_s = reader.number("move_time_s", required=False, default=0.0)
+    return _checked(reader, lambda: ReferenceProfile(move_time_s), "invalid reference profile")
 
 
 def _check_discrete(reader: TableReader | None, params: ControllerParameters) -> None:
@@ -246,6 +260,7 @@ def load_controller_parameters(path: str | Path) -> ControllerParameters:
         "piezo": piezo,
         "decoupling_V_per_N_m": root.number("decoupling_V_per_N_m"),
         "switching": _switching(root.sub_table("switching", required=False)),
+        "reference": _reference(root.sub_table("reference", required=False)),
         "sample_time_s": root.positive("sample_time_s"),
         "method": root.string("method", required=False, default="tustin"),
     }

@@ -14,6 +14,7 @@ from typing import NamedTuple
 
 from flexlink.control.blocks import ZERO_STATE, State2
 from flexlink.control.parameters import ControllerParameters
+from flexlink.control.reference import profiled_reference
 from flexlink.control.stages import STAGE1_ZERO, Stage1, Stage1State, Stage2
 from flexlink.control.supervisor import Stage, Supervisor, SupervisorState
 
@@ -52,10 +53,23 @@ class ControllerState:
     stage2: tuple[State2, ...] = ()
     supervisor: SupervisorState = field(default_factory=SupervisorState)
     reference_rad: float = 0.0
+    """The tip set-point [rad]: where the move ends."""
     new_reference: bool = False
+    reference_start_rad: float = 0.0
+    """Where the reference profile of the current move started [rad]."""
+    profile_samples: int = 0
+    """Stage-1 samples into the reference profile (stops counting at its end)."""
 
     def copy(self) -> ControllerState:
-        return ControllerState(self.stage1, self.stage2, self.supervisor.copy(), self.reference_rad, self.new_reference)
+        return ControllerState(
+            self.stage1,
+            self.stage2,
+            self.supervisor.copy(),
+            self.reference_rad,
+            self.new_reference,
+            self.reference_start_rad,
+            self.profile_samples,
+        )
 
 
 def _clip(value: float, limit: float) -> float:
@@ -77,6 +91,8 @@ class TwoStageController:
         )
         self.stage2 = Stage2.from_continuous(params.piezo, params.sample_time_s, params.method)
         self.supervisor = Supervisor.from_parameters(params.switching, params.sample_time_s)
+        self.profile_length_samples = params.reference.move_time_s / params.sample_time_s
+        """Samples the reference profile takes (``flexlink.control.reference``; 0: a step)."""
         self.stage2_enabled = stage2_enabled
         self.state = ControllerState(stage2=self.stage2.zero_state)
 
@@ -94,16 +110,33 @@ class TwoStageController:
     def restore(self, state: ControllerState) -> None:
         self.state = state.copy()
 
+    @property
+    def profiled_reference_rad(self) -> float:
+        """The tip reference stage 1 follows at the next sample [rad]."""
+        st = self.state
+        return profiled_reference(
+            st.reference_start_rad, st.reference_rad, st.profile_samples, self.profile_length_samples
+        )
+
     def set_reference(self, theta_t_ref_rad: float) -> None:
-        """New tip set-point [rad]; a move starts at the next ``step``."""
+        """New tip set-point [rad]; a move starts at the next ``step``.
+
+        The reference profile of the new move starts where the reference is now, so a
+        set-point changed during stage 1 retargets the move in progress.
+        """
         theta_t_ref_rad = float(theta_t_ref_rad)
         if not math.isfinite(theta_t_ref_rad):
             raise ValueError(f"set-point must be a finite angle in rad, got {theta_t_ref_rad!r}")
         st = self.state
         if st.supervisor.stage == Stage.STAGE1 and not st.new_reference:
-            st.reference_rad = theta_t_ref_rad  # retarget the move in progress
+            if theta_t_ref_rad != st.reference_rad:  # retarget the move in progress
+                st.reference_start_rad = self.profiled_reference_rad
+                st.profile_samples = 0
+                st.reference_rad = theta_t_ref_rad
             return
         if theta_t_ref_rad != st.reference_rad or st.supervisor.stage == Stage.IDLE:
+            st.reference_start_rad = self.profiled_reference_rad
+            st.profile_samples = 0
             st.reference_rad = theta_t_ref_rad
             st.new_reference = True
 
@@ -132,7 +165,10 @@ class TwoStageController:
         stage = sup.stage
         if stage == Stage.STAGE1:
             brake = False
-            V_m, st.stage1 = self.stage1.step(st.stage1, st.reference_rad, m.theta_m, m.gamma_coup)
+            reference_rad = self.profiled_reference_rad
+            if st.profile_samples < self.profile_length_samples:
+                st.profile_samples += 1
+            V_m, st.stage1 = self.stage1.step(st.stage1, reference_rad, m.theta_m, m.gamma_coup)
             V_m = _clip(V_m, self.params.V_m_max)
             settled = self.supervisor.should_switch(sup, V_m, st.reference_rad - m.theta_m, m.v_tip_valid)
             if settled and allow_switch:

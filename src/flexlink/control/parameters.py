@@ -125,6 +125,22 @@ class SwitchingParameters:
 
 
 @dataclass(frozen=True)
+class ReferenceProfile:
+    """How a new tip set-point reaches stage 1 (``flexlink.control.reference``).
+
+    ``move_time_s = 0`` (default): as a step, as in the paper. ``move_time_s = T > 0``:
+    along a minimum-jerk profile that takes ``T`` seconds.
+    """
+
+    move_time_s: float = 0.0
+
+    def __post_init__(self) -> None:
+        value = _finite("reference", "move_time_s", self.move_time_s)
+        if value < 0:
+            raise ValueError(f"reference.move_time_s must be >= 0 seconds (0: a step), got {value}")
+
+
+@dataclass(frozen=True)
 class ControllerParameters:
     """Everything needed to build the discrete two-stage controller."""
 
@@ -137,6 +153,7 @@ class ControllerParameters:
     method: str = "tustin"
     V_m_max: float = 10.0
     V_p_max: float = 100.0
+    reference: ReferenceProfile = field(default_factory=ReferenceProfile)
 
     def __post_init__(self) -> None:
         _finite("controller", "decoupling_V_per_N_m", self.decoupling_V_per_N_m)

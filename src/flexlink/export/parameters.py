@@ -84,6 +84,11 @@ def render_parameters(
         _define("C2", _sos(st1.c2), "C2(z), eq. (23)"),
         "#define FLEXLINK_PIEZO { \\\n    " + piezo + " \\\n}",
         _define("DECOUPLING_V_PER_N_M", c_double(st1.decoupling_V_per_N_m), "1/(n K_m), eq. (12)"),
+        _define(
+            "PROFILE_SAMPLES",
+            c_double(ctrl.profile_length_samples),
+            f"minimum-jerk reference move of {p.reference.move_time_s:g} s (0: a step)",
+        ),
         "",
         "/* default tuning (flexlink_tuning) */",
         _define("KP", c_double(st2.kp), "K_p, eq. (27)"),

@@ -6,6 +6,7 @@
  * computes the Python controller's numbers bit for bit. Python reference per function:
  *
  *   sos_step                          blocks.SecondOrderSection.step
+ *   profiled_reference                controller.TwoStageController.profiled_reference_rad
  *   flexlink_controller_step          controller.TwoStageController.step (+ stages, supervisor)
  *   flexlink_controller_set_reference controller.TwoStageController.set_reference
  *   flexlink_step                     safety.SafetySupervisor.step
@@ -57,6 +58,18 @@ static void controller_reset(flexlink_controller_state *c) {
     enter(c, FLEXLINK_IDLE);
     c->reference_rad = 0.0;
     c->new_reference = 0;
+    c->reference_start_rad = 0.0;
+    c->profile_samples = 0;
+}
+
+/* the reference stage 1 follows: a minimum-jerk move of FLEXLINK_PROFILE_SAMPLES samples from
+   reference_start_rad to reference_rad (0 samples: a step; flexlink.control.reference) */
+static double profiled_reference(const flexlink_controller_state *c) {
+    double k = (double)c->profile_samples, n = FLEXLINK_PROFILE_SAMPLES, tau, share;
+    if (k >= n) return c->reference_rad;
+    tau = k / n;
+    share = tau * tau * tau * (10.0 + tau * (-15.0 + 6.0 * tau));
+    return c->reference_start_rad + (c->reference_rad - c->reference_start_rad) * share;
 }
 
 void flexlink_default_tuning(flexlink_tuning *t) {
@@ -87,10 +100,16 @@ void flexlink_controller_init(flexlink_controller_state *c) {
 int flexlink_controller_set_reference(flexlink_controller_state *c, double theta_t_ref_rad) {
     if (!is_finite(theta_t_ref_rad)) return -1;
     if (c->stage == FLEXLINK_STAGE1 && !c->new_reference) {
-        c->reference_rad = theta_t_ref_rad; /* retarget the move in progress */
+        if (theta_t_ref_rad != c->reference_rad) { /* retarget the move in progress */
+            c->reference_start_rad = profiled_reference(c);
+            c->profile_samples = 0;
+            c->reference_rad = theta_t_ref_rad;
+        }
         return 0;
     }
     if (theta_t_ref_rad != c->reference_rad || c->stage == FLEXLINK_IDLE) {
+        c->reference_start_rad = profiled_reference(c);
+        c->profile_samples = 0;
         c->reference_rad = theta_t_ref_rad;
         c->new_reference = 1;
     }
@@ -147,8 +166,11 @@ void flexlink_controller_step(flexlink_controller_state *c, const flexlink_measu
     }
     if (c->stage == FLEXLINK_STAGE1) {
         /* eqs. (25), (22)-(23), (12) */
-        double correction = sos_step(&c->outer, OUTER, m->gamma_coup);
-        double theta_m_ref = c->reference_rad - correction;
+        double reference_rad = profiled_reference(c);
+        double correction, theta_m_ref;
+        if ((double)c->profile_samples < FLEXLINK_PROFILE_SAMPLES) c->profile_samples += 1;
+        correction = sos_step(&c->outer, OUTER, m->gamma_coup);
+        theta_m_ref = reference_rad - correction;
         double u1 = sos_step(&c->c1, C1, theta_m_ref - m->theta_m);
         double u2 = sos_step(&c->c2, C2, m->theta_m);
         brake = 0;

@@ -44,8 +44,10 @@ typedef struct {
     double abs_V_m[FLEXLINK_SWITCH_N]; /* |V_m| of the last stage-1 samples, oldest at abs_head */
     int abs_count, abs_head;
     long hold_count, quiet_count;
-    double reference_rad;
+    double reference_rad;       /* the set-point: where the move ends */
     int new_reference;
+    double reference_start_rad; /* where the reference profile of this move started */
+    long profile_samples;       /* stage-1 samples into the profile (stops at its end) */
     flexlink_tuning tuning; /* set by flexlink_controller_init, kept by a safety abort */
 } flexlink_controller_state;
 
