@@ -201,7 +201,7 @@ def test_bad_input_is_rejected_like_simulate():
         def measure(self, *args):
             raise AssertionError
 
-    with pytest.raises(ValueError, match="ideal sensors"):
+    with pytest.raises(ValueError, match="supports None, IdealSensors and TruthSensors, got NoisySensors"):
         simulate_compiled(plant, ctrl, 0.5, 1.0, sensors=NoisySensors())
     with pytest.raises(ValueError, match="duration_s"):
         simulate_compiled(plant, ctrl, 0.5, -1.0)

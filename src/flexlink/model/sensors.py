@@ -99,8 +99,20 @@ class SensorParameters:
         return 0.0 if self.encoder_counts_per_rev is None else 2.0 * math.pi / self.encoder_counts_per_rev
 
 
+def noise_sequence(params: SensorParameters, n_samples: int) -> np.ndarray:
+    """The standard-normal draws ``TruthSensors`` uses at samples ``0..n_samples-1``: rows
+    ``(e_strain, e_vibrometer)``, drawn in the same blocks (what the compiled kernel reads)."""
+    rng = np.random.default_rng(params.seed)
+    n_blocks = max(1, -(-int(n_samples) // _BLOCK))
+    return np.concatenate([rng.standard_normal((_BLOCK, 2)) for _ in range(n_blocks)])[: max(int(n_samples), 1)]
+
+
 class TruthSensors:
-    """The ``SensorModel`` of ``SensorParameters`` (module docstring)."""
+    """The ``SensorModel`` of ``SensorParameters`` (module docstring).
+
+    ``flexlink.simulate`` compiles it (``flexlink.sim.kernel``): the same readings,
+    computed in the same order, from ``noise_sequence``.
+    """
 
     def __init__(self, params: SensorParameters) -> None:
         self.params = params

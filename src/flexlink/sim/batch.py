@@ -1,7 +1,8 @@
 """Compiled runs: one (``simulate_compiled``) or many at once (``simulate_batch``).
 
 Both run the numba kernel (``flexlink.sim.kernel``), which repeats the loop of
-``flexlink.sim.simulator.simulate_reference`` with ideal sensors. ``simulate_compiled``
+``flexlink.sim.simulator.simulate_reference`` with ideal sensors or the truth rig's
+(``flexlink.model.sensors.TruthSensors``). ``simulate_compiled``
 (what ``flexlink.simulate`` runs by default) uses the same cached ``HybridStepper``
 propagators as the reference and returns the same ``SimulationResult`` to the last
 bit; ``simulate_batch`` computes each plant's propagators in the kernel and returns the
@@ -26,6 +27,7 @@ import numpy as np
 from flexlink.control.controller import TwoStageController
 from flexlink.control.parameters import ControllerParameters
 from flexlink.model.plant import FlexibleLinkPlant
+from flexlink.model.sensors import TruthSensors
 from flexlink.sim import flatten, jit_cache
 from flexlink.sim import kernel as K
 from flexlink.sim.metrics import RESIDUAL_WINDOW_S, SETTLING_TOL_RAD, RunMetrics
@@ -74,6 +76,7 @@ class CompiledCase:
     ctrl: tuple[np.ndarray, ...]
     state: tuple[np.ndarray, ...]
     schedule: tuple[np.ndarray, np.ndarray]
+    sensor: tuple[np.ndarray, np.ndarray]
     x: np.ndarray
     n_samples: int
     delay: int
@@ -94,7 +97,17 @@ class CompiledCase:
         metrics = np.zeros(K.M_SIZE)
         metric_q = flatten.metric_settings(0.0, SETTLING_TOL_RAD, RESIDUAL_WINDOW_S)
         out = (series_f, series_i, metrics)
-        args = (self.plant, self.ctrl, self.state, self.schedule, self.x, self.n_samples, self.delay, metric_q)
+        args = (
+            self.plant,
+            self.ctrl,
+            self.state,
+            self.schedule,
+            self.sensor,
+            self.x,
+            self.n_samples,
+            self.delay,
+            metric_q,
+        )
         jit_cache.before_kernel("run_case")
         K.run_case(*args, bool(record), out, K.work_buffers(self.x.shape[0], self.delay))
         return metrics, _result(series_f, series_i, self.n_samples, self.sample_time_s) if record else None
@@ -116,21 +129,22 @@ def compile_case(
     the same propagators ``HybridStepper`` uses, so the run is the reference's to the bit.
     """
     run = prepare_run(plant, controller, reference, duration_s, x0, stepper, command_delay_samples, False)
-    if sensors is not None and type(sensors) is not IdealSensors:
+    if sensors is not None and type(sensors) not in (IdealSensors, TruthSensors):
         raise ValueError(
-            "sensors: the compiled kernel supports only ideal sensors (None or IdealSensors), "
+            "sensors: the compiled kernel supports None, IdealSensors and TruthSensors, "
             f"got {type(sensors).__name__}; use flexlink.simulate(..., engine='reference') for other sensor models"
         )
     if stepper is not None and type(stepper) is not HybridStepper:
         raise ValueError(f"stepper: the compiled kernel supports HybridStepper only, got {type(stepper).__name__}")
     levels = BATCH_LEVELS if stepper is None else stepper.levels
-    window = None if sensors is None else sensors.window_rad
+    window = sensors.window_rad if type(sensors) is IdealSensors else None
     fc = flatten.flat_controller(controller)
     return CompiledCase(
         plant=flatten.kernel_plant(plant, controller.sample_time_s, levels, window),
         ctrl=(fc.sos, fc.ctrl_f, fc.ctrl_i),
         state=(fc.sos_state, fc.window, fc.state_f, fc.state_i),
         schedule=flatten.setpoint_arrays(run.setpoints),
+        sensor=flatten.flat_sensors(sensors, run.n_samples),
         x=np.ascontiguousarray(run.x),
         n_samples=run.n_samples,
         delay=int(command_delay_samples),
@@ -152,7 +166,7 @@ def simulate_compiled(
 ) -> SimulationResult:
     """``simulate`` run by the compiled kernel: same arguments, same result, same final controller state.
 
-    Only ideal sensors (``None`` or ``IdealSensors``) are compiled; other sensor models
+    Ideal sensors (``None`` or ``IdealSensors``) and ``TruthSensors`` are compiled; other sensor models
     raise ``ValueError`` (``flexlink.simulate`` falls back to the reference for them).
     The series are those of ``simulate(..., engine="reference")`` to the last bit (both
     sum every product in the same order); ``exact`` is accepted for compatibility and
@@ -233,6 +247,7 @@ def flatten_batch(
     references: SetPoints | Sequence[SetPoints],
     duration_s: float,
     command_delay_samples: int | Sequence[int] = 0,
+    sensors: SensorModel | Sequence[SensorModel | None] | None = None,
 ) -> flatten.FlatBatch:
     """Validate and broadcast the cases of ``simulate_batch`` into a ``FlatBatch``."""
     plant_list = _as_list(plants, FlexibleLinkPlant)
@@ -242,7 +257,8 @@ def flatten_batch(
     delay_list = (
         [command_delay_samples] if isinstance(command_delay_samples, numbers.Integral) else list(command_delay_samples)
     )
-    n_cases = max(len(plant_list), len(ctrl_list), len(ref_list), len(delay_list))
+    sensor_list = [sensors] if sensors is None or not isinstance(sensors, Sequence) else list(sensors)
+    n_cases = max(len(plant_list), len(ctrl_list), len(ref_list), len(delay_list), len(sensor_list))
     if n_cases == 0 or not (plant_list and ctrl_list and ref_list and delay_list):
         raise ValueError("simulate_batch needs at least one plant, controller, reference and delay")
     for d in delay_list:
@@ -261,6 +277,20 @@ def flatten_batch(
     ctrls = _broadcast("controllers", ctrls, n_cases)
     ref_list = _broadcast("references", ref_list, n_cases)
     delays = np.array(_broadcast("command_delay_samples", delay_list, n_cases), dtype=np.int64)
+    sensor_list = _broadcast("sensors", sensor_list, n_cases)
+    for i, (sensor, plant) in enumerate(zip(sensor_list, plant_list, strict=True)):
+        ideal_here = type(sensor) is IdealSensors and sensor.window_rad == plant.vibrometer_window_rad
+        if not (sensor is None or ideal_here or type(sensor) is TruthSensors):
+            raise ValueError(
+                f"sensors[{i}]: a batch runs None (ideal sensors with the plant's field of view) or "
+                f"TruthSensors, got {type(sensor).__name__}; use flexlink.simulate for other sensor models"
+            )
+    # one row per distinct sensor model: ideal sensors share row 0, TruthSensors by their parameters
+    sensor_keys = [sensor.params if type(sensor) is TruthSensors else None for sensor in sensor_list]
+    distinct_keys = list(dict.fromkeys(sensor_keys, None))
+    if None not in distinct_keys:
+        distinct_keys.insert(0, None)
+    sensor_idx = np.array([distinct_keys.index(key) for key in sensor_keys], dtype=np.int64)
 
     plant_objs, plant_idx = _distinct(plant_list)
     ctrl_objs, ctrl_idx = _distinct(ctrls)
@@ -273,15 +303,26 @@ def flatten_batch(
         except ValueError as exc:
             raise ValueError(f"references[{i}]: {exc}") from exc
     samples_per_ctrl = np.array([round(duration_s / c.sample_time_s) + 1 for c in ctrl_objs], dtype=np.int64)
+    n_noise = int(samples_per_ctrl.max())
+    flat_sensors = [flatten.flat_sensors(None if key is None else TruthSensors(key), n_noise) for key in distinct_keys]
     return flatten.flat_batch(
-        plant_objs, flat_ctrls, flat_refs, plant_idx, ctrl_idx, ref_idx, delays, samples_per_ctrl[ctrl_idx]
+        plant_objs,
+        flat_ctrls,
+        flat_refs,
+        flat_sensors,
+        plant_idx,
+        ctrl_idx,
+        ref_idx,
+        sensor_idx,
+        delays,
+        samples_per_ctrl[ctrl_idx],
     )
 
 
 def _run_range(batch: flatten.FlatBatch, lo: int, hi: int, offset: int, settings: tuple) -> None:
     """Cases ``lo..hi-1`` into rows ``case - offset`` of the output arrays in ``settings`` (releases the GIL)."""
     metric_q, _exact, record, series_f, series_i, metrics = settings
-    data = (batch.plants, batch.controllers, batch.references, batch.cases)
+    data = (batch.plants, batch.controllers, batch.references, batch.sensors, batch.cases)
     K.run_cases(lo, hi, offset, data, BATCH_LEVELS, metric_q, record, (series_f, series_i, metrics))
 
 
@@ -319,6 +360,7 @@ def simulate_batch(
     tol_rad: float = SETTLING_TOL_RAD,
     residual_window_s: float = RESIDUAL_WINDOW_S,
     exact: bool = False,
+    sensors: SensorModel | Sequence[SensorModel | None] | None = None,
 ) -> BatchResult:
     """Run every case (plant, controller, reference) for ``duration_s`` and return its ``run_metrics``.
 
@@ -328,6 +370,8 @@ def simulate_batch(
     schedule for all cases (write ``[[(0, 0.5)], [(0, 0.3)]]`` for one schedule each).
     Every case starts with the plant at rest and the controller in its current state
     (controllers are not modified). Plants may have different numbers of modes.
+    ``sensors`` (one or one per case): ``None`` for ideal readings, or a ``TruthSensors``
+    (quantisation, noise, offset and the vibrometer's range, as ``simulate`` with it).
 
     ``progress(n)`` is called with the number of cases finished since the last call
     (``tqdm(...).update`` fits). ``backend``: ``"threads"`` (default: ``n_workers``
@@ -345,7 +389,7 @@ def simulate_batch(
         raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
     if int(n_workers) != n_workers or n_workers < 1:
         raise ValueError(f"n_workers must be a positive integer, got {n_workers!r}")
-    batch = flatten_batch(plants, controllers, references, duration_s, command_delay_samples)
+    batch = flatten_batch(plants, controllers, references, duration_s, command_delay_samples, sensors)
     jit_cache.before_kernel("run_cases")
     n_cases = batch.n_cases
     n_max = batch.max_samples
@@ -394,5 +438,5 @@ def simulate_batch(
     series = None
     if record:
         ts_case = batch.controllers[1][batch.cases[1], K.C_TS]
-        series = [_result(series_f[i], series_i[i], int(batch.cases[4][i]), float(ts_case[i])) for i in range(n_cases)]
+        series = [_result(series_f[i], series_i[i], int(batch.cases[5][i]), float(ts_case[i])) for i in range(n_cases)]
     return BatchResult(*(metrics[:, i].copy() for i in range(K.M_SIZE)), series=series)

@@ -40,7 +40,7 @@ class FlatController:
     ctrl_i: np.ndarray  # (K_SIZE,)
     sos_state: np.ndarray  # (3 + n_filters, 2)
     window: np.ndarray  # (N,)
-    state_f: np.ndarray  # (1,)
+    state_f: np.ndarray  # (F_SIZE,)
     state_i: np.ndarray  # (S_SIZE,)
 
 
@@ -121,6 +121,7 @@ def flat_controller(controller: TwoStageController) -> FlatController:
     ctrl_f[K.C_POS_TOL] = sup.position_tol_rad
     ctrl_f[K.C_DONE_V] = sup.done_v_tip_m_s
     ctrl_f[K.C_TS] = controller.sample_time_s
+    ctrl_f[K.C_PROFILE_N] = controller.profile_length_samples
     ctrl_i = np.zeros(K.K_SIZE, dtype=np.int64)
     ctrl_i[K.K_N] = sup.N
     ctrl_i[K.K_GUARDED] = int(sup.guarded)
@@ -147,7 +148,9 @@ def pack_state(
     sup = state.supervisor
     window = np.zeros(window_length)
     window[: len(sup.abs_V_m)] = sup.abs_V_m
-    state_f = np.array([state.reference_rad], dtype=float)
+    state_f = np.zeros(K.F_SIZE)
+    state_f[K.F_REF] = state.reference_rad
+    state_f[K.F_START] = state.reference_start_rad
     state_i = np.zeros(K.S_SIZE, dtype=np.int64)
     state_i[K.S_STAGE] = int(sup.stage)
     state_i[K.S_SAMPLES] = sup.samples_in_stage
@@ -155,6 +158,7 @@ def pack_state(
     state_i[K.S_HOLD] = sup.hold_count
     state_i[K.S_QUIET] = sup.quiet_count
     state_i[K.S_NEWREF] = int(state.new_reference)
+    state_i[K.S_PROFILE] = state.profile_samples
     return sos_state, window, state_f, state_i
 
 
@@ -182,6 +186,8 @@ def unpack_state(
         supervisor=supervisor,
         reference_rad=float(state_f[K.F_REF]),
         new_reference=bool(state_i[K.S_NEWREF]),
+        reference_start_rad=float(state_f[K.F_START]),
+        profile_samples=int(state_i[K.S_PROFILE]),
     )
 
 
@@ -254,14 +260,36 @@ def plant_parameters(plants: Sequence[FlexibleLinkPlant]) -> tuple[np.ndarray, n
     return n_modes, model, np.ascontiguousarray(modal), plant_f
 
 
+def flat_sensors(sensors: object, n_samples: int) -> tuple[np.ndarray, np.ndarray]:
+    """``(sensor_f, noise)`` of ``kernel.run_case`` for ``None``/``IdealSensors`` or ``TruthSensors``.
+
+    Ideal sensors give ``SN_ON = 0`` and a 1-sample placeholder for the noise.
+    """
+    from flexlink.model.sensors import TruthSensors, noise_sequence
+
+    sensor_f = np.zeros(K.SN_SIZE)
+    if type(sensors) is not TruthSensors:
+        return sensor_f, np.zeros((1, 2))
+    p = sensors.params
+    sensor_f[K.SN_ON] = 1.0
+    sensor_f[K.SN_ENC_STEP] = p.encoder_step_rad
+    sensor_f[K.SN_OFFSET] = p.strain_offset_N_m
+    sensor_f[K.SN_STRAIN_NOISE] = p.strain_noise_N_m
+    sensor_f[K.SN_VIB_NOISE] = p.vibrometer_noise_m_s
+    sensor_f[K.SN_VIB_RANGE] = p.vibrometer_range_m_s
+    sensor_f[K.SN_WINDOW] = p.vibrometer_window_rad
+    return sensor_f, noise_sequence(p, n_samples)
+
+
 @dataclass(frozen=True)
 class FlatBatch:
-    """The tuples that ``kernel.run_cases`` takes; one row per distinct plant/controller/schedule."""
+    """The tuples that ``kernel.run_cases`` takes; one row per distinct plant/controller/schedule/sensors."""
 
     plants: tuple[np.ndarray, ...]  # n_modes, model, modal, plant_f (plant_parameters)
     controllers: tuple[np.ndarray, ...]  # sos, ctrl_f, ctrl_i, sos_state, window, state_f, state_i
     references: tuple[np.ndarray, ...]  # sp_t, sp_v, n_sp
-    cases: tuple[np.ndarray, ...]  # plant_idx, ctrl_idx, ref_idx, delay, n_samples
+    sensors: tuple[np.ndarray, ...]  # sensor_f (S, SN_SIZE), noise (S, n, 2) (flat_sensors, padded)
+    cases: tuple[np.ndarray, ...]  # plant_idx, ctrl_idx, ref_idx, sensor_idx, delay, n_samples
 
     @property
     def n_cases(self) -> int:
@@ -269,16 +297,18 @@ class FlatBatch:
 
     @property
     def max_samples(self) -> int:
-        return int(self.cases[4].max())
+        return int(self.cases[5].max())
 
 
 def flat_batch(
     plants: Sequence[FlexibleLinkPlant],
     controllers: Sequence[FlatController],
     references: Sequence[tuple[np.ndarray, np.ndarray]],
+    sensors: Sequence[tuple[np.ndarray, np.ndarray]],
     plant_idx: np.ndarray,
     ctrl_idx: np.ndarray,
     ref_idx: np.ndarray,
+    sensor_idx: np.ndarray,
     delays: np.ndarray,
     n_samples: np.ndarray,
 ) -> FlatBatch:
@@ -301,5 +331,9 @@ def flat_batch(
         _stack([v for _, v in references], (s_max,)),
         np.array([t.shape[0] for t, _ in references], dtype=np.int64),
     )
-    case_t = tuple(np.ascontiguousarray(a, dtype=np.int64) for a in (plant_idx, ctrl_idx, ref_idx, delays, n_samples))
-    return FlatBatch(plant_t, ctrl_t, ref_t, case_t)
+    n_noise = max(noise.shape[0] for _, noise in sensors)
+    sensor_t = (np.stack([f for f, _ in sensors]), _stack([noise for _, noise in sensors], (n_noise, 2)))
+    case_t = tuple(
+        np.ascontiguousarray(a, dtype=np.int64) for a in (plant_idx, ctrl_idx, ref_idx, sensor_idx, delays, n_samples)
+    )
+    return FlatBatch(plant_t, ctrl_t, ref_t, sensor_t, case_t)

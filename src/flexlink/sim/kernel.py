@@ -1,8 +1,9 @@
 """The sampled-data loop of ``simulate`` compiled with numba, metrics included.
 
 One call of ``run_case`` is one run of ``flexlink.sim.simulator.simulate_reference``
-with ideal sensors: per sample the set-point schedule, the outputs ``C x + D V_p``
-(eqs. 8, 9), the vibrometer window, ``TwoStageController.step`` (stage 1 eqs. 12,
+with ideal sensors or the truth rig's (``TruthSensors``: encoder quantisation, strain
+noise and offset, vibrometer noise, range and field of view): per sample the set-point
+schedule, the outputs ``C x + D V_p`` (eqs. 8, 9), the readings, ``TwoStageController.step`` (stage 1 eqs. 12,
 22-25, stage 2 eq. 27, the supervisor of Fig. 6 / eq. 20 with both rules), the command
 delay line and ``HybridStepper.advance`` (exact ZOH per regime, stick-slip located on
 the dyadic grid, brake). Every operation mirrors the reference in kind and order (same
@@ -54,17 +55,18 @@ MODEL_SIZE = 5
 # modal: per-mode rows (flatten.MODAL_FIELDS)
 L_OMEGA, L_ZETA, L_GAMMA, L_COUPLING, L_PEA, L_PHI_TIP = 0, 1, 2, 3, 4, 5
 # ctrl_f: controller scalars (C_MU_N is mu * N as the supervisor computes it)
-C_DECOUPLING, C_KP, C_VM_MAX, C_VP_MAX, C_MU_N, C_POS_TOL, C_DONE_V, C_TS = 0, 1, 2, 3, 4, 5, 6, 7
-C_SIZE = 8
+C_DECOUPLING, C_KP, C_VM_MAX, C_VP_MAX, C_MU_N, C_POS_TOL, C_DONE_V, C_TS, C_PROFILE_N = 0, 1, 2, 3, 4, 5, 6, 7, 8
+C_SIZE = 9
 # ctrl_i: controller integers
 K_N, K_GUARDED, K_HOLD, K_BRAKE, K_DONE_HOLD, K_TIMEOUT, K_STAGE2, K_COMPENSATED, K_NF = 0, 1, 2, 3, 4, 5, 6, 7, 8
 K_SIZE = 9
 # sos rows: outer loop C, servo C1, C2, then the stage-2 filters F_i; columns b0 b1 b2 a1 a2
 SOS_OUTER, SOS_C1, SOS_C2, SOS_FILTERS = 0, 1, 2, 3
 # state_i / state_f: controller state besides the block states and the |V_m| window
-S_STAGE, S_SAMPLES, S_WLEN, S_WHEAD, S_HOLD, S_QUIET, S_NEWREF = 0, 1, 2, 3, 4, 5, 6
-S_SIZE = 7
-F_REF = 0
+S_STAGE, S_SAMPLES, S_WLEN, S_WHEAD, S_HOLD, S_QUIET, S_NEWREF, S_PROFILE = 0, 1, 2, 3, 4, 5, 6, 7
+S_SIZE = 8
+F_REF, F_START = 0, 1
+F_SIZE = 2
 # metric_q: metric settings; metrics: run_metrics fields
 Q_MOVE_START, Q_TOL, Q_WINDOW = 0, 1, 2
 M_SWITCH, M_SETTLING, M_RESIDUAL, M_FINAL_ERROR, M_PEAK_VM, M_PEAK_VP = 0, 1, 2, 3, 4, 5
@@ -74,6 +76,10 @@ R_THETA_M, R_THETA_T, R_GAMMA, R_V_TIP, R_V_M, R_V_P, R_REF = 0, 1, 2, 3, 4, 5, 
 R_FLOAT_SIZE = 7
 R_VALID, R_BRAKE, R_STAGE = 0, 1, 2
 R_INT_SIZE = 3
+
+# sensor_f: sensor model scalars (SN_ON 0: IdealSensors, 1: flexlink.model.sensors.TruthSensors)
+SN_ON, SN_ENC_STEP, SN_OFFSET, SN_STRAIN_NOISE, SN_VIB_NOISE, SN_VIB_RANGE, SN_WINDOW = 0, 1, 2, 3, 4, 5, 6
+SN_SIZE = 7
 
 SETPOINT_SLACK_S = 1e-12  # simulate() applies a set-point when t_sp <= t_k + 1e-12
 
@@ -182,12 +188,29 @@ def _vibration_gone(ctrl_f, ctrl_i, state_i, v_tip, valid):
 
 
 @njit(**INLINE)
-def set_reference(state_f, state_i, theta_t_ref_rad):
+def profiled_reference(ctrl_f, state_f, state_i):
+    """``TwoStageController.profiled_reference_rad`` (``flexlink.control.reference``)."""
+    k = state_i[S_PROFILE]
+    n = ctrl_f[C_PROFILE_N]
+    if k >= n:
+        return state_f[F_REF]
+    tau = k / n
+    share = tau * tau * tau * (10.0 + tau * (-15.0 + 6.0 * tau))
+    return state_f[F_START] + (state_f[F_REF] - state_f[F_START]) * share
+
+
+@njit(**INLINE)
+def set_reference(ctrl_f, state_f, state_i, theta_t_ref_rad):
     """``TwoStageController.set_reference``."""
     if state_i[S_STAGE] == STAGE1 and not state_i[S_NEWREF]:
-        state_f[F_REF] = theta_t_ref_rad
+        if theta_t_ref_rad != state_f[F_REF]:
+            state_f[F_START] = profiled_reference(ctrl_f, state_f, state_i)
+            state_i[S_PROFILE] = 0
+            state_f[F_REF] = theta_t_ref_rad
         return
     if theta_t_ref_rad != state_f[F_REF] or state_i[S_STAGE] == IDLE:
+        state_f[F_START] = profiled_reference(ctrl_f, state_f, state_i)
+        state_i[S_PROFILE] = 0
         state_f[F_REF] = theta_t_ref_rad
         state_i[S_NEWREF] = 1
 
@@ -212,14 +235,16 @@ def controller_step(sos, ctrl_f, ctrl_i, sos_state, window, state_f, state_i, th
     stage = state_i[S_STAGE]
     if stage == STAGE1:
         brake = False
-        reference_rad = state_f[F_REF]
+        reference_rad = profiled_reference(ctrl_f, state_f, state_i)
+        if state_i[S_PROFILE] < ctrl_f[C_PROFILE_N]:
+            state_i[S_PROFILE] += 1
         correction = _sos_step(sos, sos_state, SOS_OUTER, gamma_coup)  # eq. (25)
         theta_m_ref = reference_rad - correction
         u1 = _sos_step(sos, sos_state, SOS_C1, theta_m_ref - theta_m)  # eqs. (22)-(23)
         u2 = _sos_step(sos, sos_state, SOS_C2, theta_m)
         V_m = u1 - u2 + gamma_coup * ctrl_f[C_DECOUPLING]  # eq. (12)
         V_m = _clip(V_m, ctrl_f[C_VM_MAX])
-        if _should_switch(ctrl_f, ctrl_i, state_i, window, V_m, reference_rad - theta_m, valid):
+        if _should_switch(ctrl_f, ctrl_i, state_i, window, V_m, state_f[F_REF] - theta_m, valid):
             _enter(state_i, BRAKE)
             V_m = 0.0
             brake = True
@@ -445,17 +470,22 @@ def _work_buffers(n_states, delay):
 
 
 @njit(**HOT)
-def run_case(plant, ctrl, state, schedule, x, n_samples, delay, metric_q, record, out, buffers):
-    """One run of ``simulate`` with ideal sensors; ``x`` and the ``state`` arrays are updated in place.
+def run_case(plant, ctrl, state, schedule, sensor, x, n_samples, delay, metric_q, record, out, buffers):
+    """One run of ``simulate``; ``x`` and the ``state`` arrays are updated in place.
 
     ``plant = (phis_t, gams, c_out, d_vp, coupling, plant_f)`` (propagators ``[SLIP, LOCKED]``
     by dyadic level, ``Phi`` transposed), ``ctrl = (sos, ctrl_f, ctrl_i)``, ``state = (sos_state, window,
     state_f, state_i)``, ``schedule = (sp_t, sp_v)`` sorted set-points, ``out =
     (series_f, series_i, metrics)``: with ``record`` the signals go to ``series_f[R_*, k]``
     and ``series_i[R_*, k]``; the ``run_metrics`` fields always go to ``metrics[M_*]``.
-    ``buffers`` from ``work_buffers(n, delay)``.
+    ``buffers`` from ``work_buffers(n, delay)``. ``sensor = (sensor_f, noise)``: with
+    ``sensor_f[SN_ON] == 0`` the ideal sensors (``IdealSensors``, field of view
+    ``plant_f[P_WINDOW]``), else ``TruthSensors.measure`` with its draws ``noise[k]``
+    (``flexlink.model.sensors.noise_sequence``).
     """
     phis_t, gams, c_out, d_vp, coupling, plant_f = plant
+    sensor_f, noise = sensor
+    truth_sensors = sensor_f[SN_ON] != 0.0
     sos, ctrl_f, ctrl_i = ctrl
     sos_state, window, state_f, state_i = state
     sp_t, sp_v = schedule
@@ -495,7 +525,7 @@ def run_case(plant, ctrl, state, schedule, x, n_samples, delay, metric_q, record
         t = k * ts
         while next_sp < n_sp and sp_t[next_sp] <= t + SETPOINT_SLACK_S:
             aim = sp_v[next_sp]
-            set_reference(state_f, state_i, aim)
+            set_reference(ctrl_f, state_f, state_i, aim)
             next_sp += 1
         # outputs C x + D[:, 1] V_p (theta_m, Gamma_coup, theta_t, v_tip)
         x0 = x[0]
@@ -514,7 +544,22 @@ def run_case(plant, ctrl, state, schedule, x, n_samples, delay, metric_q, record
         gamma_coup = outputs[1] + d_vp[1] * vp_applied
         theta_t = outputs[2] + d_vp[2] * vp_applied
         v_tip = outputs[3] + d_vp[3] * vp_applied
-        valid = abs(theta_t - aim) <= window_rad  # IdealSensors
+        if truth_sensors:  # TruthSensors.measure
+            theta_m_read = theta_m
+            if sensor_f[SN_ENC_STEP] > 0.0:
+                theta_m_read = np.rint(theta_m / sensor_f[SN_ENC_STEP]) * sensor_f[SN_ENC_STEP]
+            gamma_read = gamma_coup + sensor_f[SN_OFFSET] + sensor_f[SN_STRAIN_NOISE] * noise[k, 0]
+            valid = sensor_f[SN_WINDOW] == 0.0 or abs(theta_t - aim) <= sensor_f[SN_WINDOW]
+            v_tip_read = 0.0
+            if valid:
+                v_tip_read = v_tip + sensor_f[SN_VIB_NOISE] * noise[k, 1]
+                if sensor_f[SN_VIB_RANGE] > 0.0:
+                    v_tip_read = min(max(v_tip_read, -sensor_f[SN_VIB_RANGE]), sensor_f[SN_VIB_RANGE])
+        else:  # IdealSensors
+            theta_m_read = theta_m
+            gamma_read = gamma_coup
+            valid = abs(theta_t - aim) <= window_rad
+            v_tip_read = v_tip if valid else 0.0
         V_m, V_p, brake, stage = controller_step(
             sos,
             ctrl_f,
@@ -523,9 +568,9 @@ def run_case(plant, ctrl, state, schedule, x, n_samples, delay, metric_q, record
             window,
             state_f,
             state_i,
-            theta_m,
-            gamma_coup,
-            v_tip if valid else 0.0,
+            theta_m_read,
+            gamma_read,
+            v_tip_read,
             valid,
         )
         if record:
@@ -641,11 +686,12 @@ def output_matrices(model, modal, plant_f, m, c_out, d_vp):
 @njit(cache=True, nogil=True, inline="always")
 def _batch_case(case, row, batch, levels, metric_q, record, out):
     """Case ``case`` of a padded batch (``flexlink.sim.flatten.FlatBatch``) into row ``row`` of ``out``."""
-    plants, controllers, references, cases = batch
+    plants, controllers, references, sensors, cases = batch
     n_modes, models, modals, plant_fs = plants
     sos_all, ctrl_fs, ctrl_is, sos_states, windows, state_fs, state_is = controllers
     sp_ts, sp_vs, n_sps = references
-    plant_idx, ctrl_idx, ref_idx, delays, n_samples = cases
+    sensor_fs, noises = sensors
+    plant_idx, ctrl_idx, ref_idx, sensor_idx, delays, n_samples = cases
     series_f, series_i, metrics = out
     p = plant_idx[case]
     c = ctrl_idx[case]
@@ -669,8 +715,10 @@ def _batch_case(case, row, batch, levels, metric_q, record, out):
     schedule = (sp_ts[r, : n_sps[r]].copy(), sp_vs[r, : n_sps[r]].copy())
     row_out = (series_f[row] if record else series_f[0], series_i[row] if record else series_i[0], metrics[row])
     buffers = _work_buffers(n, delays[case])
+    q = sensor_idx[case]
+    sensor = (sensor_fs[q], noises[q])
     x = np.zeros(n)
-    run_case(plant, ctrl, state, schedule, x, n_samples[case], delays[case], metric_q, record, row_out, buffers)
+    run_case(plant, ctrl, state, schedule, sensor, x, n_samples[case], delays[case], metric_q, record, row_out, buffers)
 
 
 @njit(cache=True, nogil=True)

@@ -110,8 +110,10 @@ def prepare_run(
 
 def kernel_unsupported(controller: object, stepper: object, sensors: object) -> str | None:
     """Why the compiled kernel cannot run these arguments, or ``None`` if it can."""
-    if sensors is not None and type(sensors) is not IdealSensors:
-        return f"the sensor model {type(sensors).__name__} is not compiled (only ideal sensors are)"
+    from flexlink.model.sensors import TruthSensors
+
+    if sensors is not None and type(sensors) not in (IdealSensors, TruthSensors):
+        return f"the sensor model {type(sensors).__name__} is not compiled (only IdealSensors and TruthSensors are)"
     if type(controller) is not TwoStageController:
         return f"the controller {type(controller).__name__} is not compiled (only TwoStageController is)"
     if stepper is not None and type(stepper) is not HybridStepper:
@@ -145,7 +147,7 @@ def simulate(
 
     ``engine="compiled"`` (default) runs the numba kernel, ``"reference"`` the
     pure-Python loop; the series are identical. Arguments the kernel does not support
-    (a sensor model other than ``IdealSensors``, a controller other than
+    (a sensor model other than ``IdealSensors`` or ``TruthSensors``, a controller other than
     ``TwoStageController``, no numba) run the reference, with a one-line notice (a
     ``logging`` warning of ``flexlink.sim``, once per reason and process).
     See ``simulate_reference`` for what is simulated.
