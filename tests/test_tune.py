@@ -24,7 +24,7 @@ def setup():
 
 def test_tune_is_reproducible_with_a_fixed_seed(setup):
     space, cases = setup
-    small = [cases[0], cases[3]]
+    small = [cases[0], next(c for c in cases if c.truth)]
     settings = TuneSettings(duration_s=3.0, popsize=3, generations=2, seed=7)
     a = tune(space, small, settings)
     b = tune(space, small, settings)
@@ -40,13 +40,14 @@ def test_tune_is_reproducible_with_a_fixed_seed(setup):
 def test_spillover_radius_matches_python_control_sampled_loop(setup):
     space, cases = setup
     ref = space.reference
-    for case in (cases[0], cases[3]):
+    truth = next(c for c in cases if c.truth)
+    for case in (cases[0], truth):
         rig = BrakedRig.of(case.plant, ref.sample_time_s)
         ours = stage2_spectral_radius(rig, ref, case.command_delay_samples)
         theirs = stage2_sampled_spectral_radius(case.plant, ref, case.command_delay_samples)
         assert math.isclose(ours, theirs, rel_tol=1e-9)
     # the paper's K_p destabilises the truth rig's unmodelled modes with one sample of delay
-    assert stage2_spectral_radius(BrakedRig.of(cases[3].plant, 1e-3), ref, 1) > 1.0
+    assert stage2_spectral_radius(BrakedRig.of(truth.plant, 1e-3), ref, 1) > 1.0
 
 
 def test_space_maps_the_reference_onto_itself_and_keeps_filter_centres(setup):

@@ -127,7 +127,7 @@ def compare_cases(
     for f in payload_factors:
         if not (f > 0):
             raise ValueError(f"--payloads: factors must be positive multiples of the nominal payload, got {f!r}")
-    nominal = robust_set(ident, extras, (), None)[0]
+    nominal = robust_set(ident, extras, (), None, ())[0]
     phys = physical_of_model(ident, extras)
     mu0 = phys.tip_mass_ratio
     cases = [nominal]
@@ -136,7 +136,7 @@ def compare_cases(
         cases.append(RobustCase(f"payload x{f:g}", plant, payload_factor=f))
     if truth:
         extremes = tuple(sorted({min(payload_factors), max(payload_factors)} - {1.0})) if payload_factors else ()
-        cases += robust_set(ident, extras, extremes, 12)[1 + len(extremes) :]
+        cases += robust_set(ident, extras, extremes, 12, ())[1 + len(extremes) :]
     return cases
 
 

@@ -36,7 +36,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--robust",
         default="payloads",
         choices=ROBUST_SETS,
-        help="payloads: nominal + payload 0.5x, 2x + the 12-mode truth rig (default); none: nominal only",
+        help="payloads: nominal, moves 0.4x and 2x, payloads 0.5x to 2x and the 12-mode truth rig (default); "
+        "none: nominal only",
     )
     parser.add_argument("--seed", type=int, default=1, metavar="N", help="random seed of the search (default 1)")
     parser.add_argument("--generations", type=int, default=DEFAULT_GENERATIONS, metavar="G", help="CMA-ES generations")
@@ -107,7 +108,7 @@ def run(args: argparse.Namespace) -> int:
         seed=args.seed,
         n_workers=args.workers,
     )
-    cases = robust_set(ident, extras) if args.robust == "payloads" else robust_set(ident, extras, (), None)
+    cases = robust_set(ident, extras) if args.robust == "payloads" else robust_set(ident, extras, (), None, ())
     space = TuneSpace(reference, ident.motor_gain, ident.motor_pole)
     bar = tqdm(total=settings.generations, desc="tune", unit="gen", disable=args.no_progress, file=sys.stderr)
 
@@ -150,7 +151,7 @@ def run(args: argparse.Namespace) -> int:
         f"{report._num(data['tuned']['worst_over_nominal'], 3)}; wrote {out}/controller.toml, tune.md, tune.json"
     )
     for k, ok in data["targets"].items():
-        print(f"  target {k.replace('_', ' ')}: {'met' if ok else 'NOT met'}")
+        print(f"  target {report.TARGET_LABELS[k]}: {'met' if ok else 'NOT met'}")
     return 0
 
 

@@ -1,7 +1,9 @@
 """What a candidate controller scores: its tip settling times over the robust set, by brute force.
 
-Every candidate runs one ``step_rad`` move on every plant of the robust set in one
-``flexlink.simulate_batch`` call (the compiled kernel). The tip settling time is that of
+Every candidate runs one ``step_rad`` move (times the case's ``move_factor``) on every plant of the robust set in one
+``flexlink.simulate_batch`` call (the compiled kernel), the truth rig's cases with its
+sensors (quantised encoder, noisy strain gauge and vibrometer): a switching threshold
+below the noise on ``V_m`` never fires there, and the search sees it. The tip settling time is that of
 ``flexlink.sim.settling`` (1 mrad and 3e-4 m/s from then on); a run that has not
 settled by the end of the simulated time counts as ``duration_s (1 + log10(1 + e))``,
 with ``e`` the largest excursion over the last ``TAIL_S`` in units of the bands
@@ -88,17 +90,19 @@ def evaluate(
         ]
     )
     plants = [c.plant for _ in ctrls for c in cases]
+    moves = [float(step_rad) * c.move_factor for _ in ctrls for c in cases]
     delays = [c.command_delay_samples for _ in ctrls for c in cases]
     per_case = [k for k in ctrls for _ in cases]
     res = simulate_batch(
         plants,
         per_case,
-        float(step_rad),
+        moves,
         duration_s,
         n_workers=n_workers,
         return_series=True,
         command_delay_samples=delays,
         progress=progress,
+        sensors=[c.sensors for _ in ctrls for c in cases],
     )
     series = res.series or []
     t = series[0].t

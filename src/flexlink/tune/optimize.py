@@ -22,8 +22,8 @@ from flexlink.tune.objective import Evaluation, braked_rigs, evaluate, scores
 from flexlink.tune.space import TuneSpace
 from flexlink.tune.variants import RobustCase
 
-DEFAULT_POPSIZE = 12
-DEFAULT_GENERATIONS = 60
+DEFAULT_POPSIZE = 16
+DEFAULT_GENERATIONS = 120
 DEFAULT_SIGMA0 = 0.2
 DEFAULT_DURATION_S = 10.0
 

@@ -15,6 +15,16 @@ from flexlink.tune.optimize import TuneResult
 TARGET_RATIO = 0.5
 """The tuned nominal settling time must be at most this fraction of the reference's."""
 ROBUST_TARGET = 1.5
+TIME_TARGET_S = 120.0
+"""``flexlink tune`` with its default budget should finish within this on 2 cores."""
+TARGET_LABELS = {
+    "nominal_settling_at_most_half_of_reference": "nominal settling at most half the reference's",
+    "peak_V_m_within_limit": "peak |V_m| within the drive limit",
+    "peak_V_p_within_limit": "peak |V_p| within the drive limit",
+    "robust_set_within_1_5x_nominal": f"every case of the robust set within {ROBUST_TARGET:g}x nominal",
+    "stage2_decays_on_every_case": "stage 2 decays on every case (spillover check)",
+    "finished_within_2_minutes": f"finished within {TIME_TARGET_S:g} s",
+}
 
 
 def _num(x: float | None, digits: int = 4) -> str:
@@ -46,6 +56,7 @@ def report_dict(result: TuneResult, checks: dict[str, dict[str, float]], elapsed
         "peak_V_p_within_limit": bool(np.max(best.peak_V_p) <= result.best_parameters.V_p_max + 1e-9),
         "robust_set_within_1_5x_nominal": bool(ratio <= ROBUST_TARGET),
         "stage2_decays_on_every_case": bool(np.max(best.stage2_radius) <= best.radius_limit),
+        "finished_within_2_minutes": bool(elapsed_s <= TIME_TARGET_S),
     }
     return {
         "settings": {k: getattr(result.settings, k) for k in result.settings.__dataclass_fields__},
@@ -115,7 +126,7 @@ def markdown(data: dict, reference_name: str, figures: list[str]) -> str:
     lines += [f"| {k} | {v:.6g} |" for k, v in data["tuned_values"].items()]
     lines += ["", "## Targets", ""]
     for k, ok in data["targets"].items():
-        lines.append(f"- {k.replace('_', ' ')}: {'met' if ok else 'NOT met'}")
+        lines.append(f"- {TARGET_LABELS[k]}: {'met' if ok else 'NOT met'}")
     lines += ["", *[f"![{f}]({f})" for f in figures], ""]
     return "\n".join(lines)
 

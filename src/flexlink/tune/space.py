@@ -15,8 +15,16 @@ parameter's range (``N`` is rounded to an integer):
 ``switch_N``                   eq. (20)'s window ``N`` [samples]
 ``switch_position_tol_rad``    the guard's motor position tolerance
 ``switch_hold_s``              how long the guard's condition must hold
+``reference_move_time_s``      duration of the minimum-jerk reference move
+                               (``flexlink.control.reference``)
 ``filter_gain_i``              relative gain of band-pass ``F_i`` (one per filter; 1 = eq. 27)
 ==========================  ===========================================================
+
+The reference profile is the search's strongest lever: a set-point step asks the motor
+for a voltage kick that excites the link's higher modes, which only the PEA can damp,
+after the switch; a smooth move excites them far less. Its range starts at
+``REFERENCE_MOVE_MIN_S`` (a log-uniform range cannot hold 0), so a reference controller
+with a step starts the search with that shortest move.
 
 The two shares are the servo's second degree of freedom: ``D(s)`` (eq. 15's closed-loop
 poles) depends on ``a2 + b1`` and ``a1 + b0`` only, so moving part of ``a2``, ``a1`` from
@@ -35,7 +43,13 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from flexlink.control.parameters import ControllerParameters, OuterLoopParameters, PiezoParameters, ServoParameters
+from flexlink.control.parameters import (
+    ControllerParameters,
+    OuterLoopParameters,
+    PiezoParameters,
+    ReferenceProfile,
+    ServoParameters,
+)
 from flexlink.design.servo import MIN_POLE_RATIO, fit_servo_poles, servo_from_poles
 
 
@@ -58,6 +72,7 @@ class Dimension:
         return (math.log(v) - math.log(self.low)) / (math.log(self.high) - math.log(self.low))
 
 
+REFERENCE_MOVE_MIN_S = 0.02
 DIMENSIONS: tuple[Dimension, ...] = (
     Dimension("servo_dominant_pole_rad_s", 3.0, 40.0),
     Dimension("servo_fast_pole_rad_s", 100.0, 950.0),
@@ -71,6 +86,7 @@ DIMENSIONS: tuple[Dimension, ...] = (
     Dimension("switch_N", 1.0, 60.0, integer=True),
     Dimension("switch_position_tol_rad", 5e-5, 8e-3),
     Dimension("switch_hold_s", 1e-3, 0.3),
+    Dimension("reference_move_time_s", REFERENCE_MOVE_MIN_S, 3.0),
 )
 NAMES = tuple(d.name for d in DIMENSIONS)
 FILTER_GAIN_RANGE = (0.1, 10.0)
@@ -147,6 +163,7 @@ class TuneSpace:
             "switch_N": float(sw.N),
             "switch_position_tol_rad": sw.position_tol_rad,
             "switch_hold_s": sw.hold_s,
+            "reference_move_time_s": ref.reference.move_time_s,
         } | {f"filter_gain_{i + 1}": 1.0 for i in range(self.n_filters)}
 
     def reference_point(self) -> np.ndarray:
@@ -175,6 +192,7 @@ class TuneSpace:
             outer=OuterLoopParameters(Kc=values["outer_Kc"], lam=values["outer_lambda"]),
             piezo=piezo,
             switching=switching,
+            reference=ReferenceProfile(values["reference_move_time_s"]),
         )
 
     def controller_at(self, u: np.ndarray) -> ControllerParameters:
