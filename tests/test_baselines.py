@@ -165,7 +165,7 @@ def test_every_baseline_runs_in_simulate_and_moves_toward_the_set_point():
     plant = flexlink.paper_platform()
     params = paper_controller_parameters()
     factories = baseline_factories(_ident(), plant, params, params)
-    assert len(factories) == 8
+    assert len(factories) == 9
     for name, make in factories.items():
         r = flexlink.simulate(plant, make(), 0.2, 2.0)
         assert abs(r.theta_t[-1] - 0.2) < 0.05, name

@@ -66,6 +66,14 @@ def findings(c: Comparison) -> list[str]:
         ]
         if worse_truth:
             lines.append(f"{name} is beaten on the truth rig (worst case) by: {', '.join(worse_truth)}.")
+    for two_stage, alone in (("paper two-stage", "stage 1 only"), ("tuned two-stage", "tuned stage 1 only")):
+        if two_stage in s and alone in s:
+            lines.append(
+                f"What the PEA adds to {two_stage}: nominal settling {_num(settle[two_stage])} s with it, "
+                f"{_num(settle[alone])} s without; worst case on the truth rig "
+                f"{_num(s[two_stage]['worst_settling_on_truth_s'])} s with it, "
+                f"{_num(s[alone]['worst_settling_on_truth_s'])} s without."
+            )
     return lines
 
 

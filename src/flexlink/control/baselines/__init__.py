@@ -5,7 +5,8 @@ baseline (name -> callable), so every run starts at rest:
 
 * ``stage 1 only``: the paper's motor passivity control (Fig. 3), PEA unused;
 * ``paper two-stage``: eqs. (22)-(27) with the guarded switch (Fig. 6);
-* ``tuned two-stage``: a controller from ``flexlink tune`` (when given);
+* ``tuned two-stage``: a controller from ``flexlink tune`` (when given), and
+  ``tuned stage 1 only``: the same with its PEA unused, which shows what stage 2 adds;
 * ``rigid PD``: ``flexlink.control.baselines.pd``;
 * ``ZVD shaper + servo``: ``flexlink.control.baselines.shaping`` (ZVD on modes 1 and 2);
 * ``LQG (motor)``, ``LQG (motor + PEA)``: ``flexlink.control.baselines.lqg``;
@@ -54,6 +55,7 @@ def baseline_factories(
     }
     if tuned is not None:
         out["tuned two-stage"] = lambda: TwoStageController(tuned)
+        out["tuned stage 1 only"] = lambda: TwoStageController(tuned, stage2_enabled=False)
     out |= {
         "rigid PD": lambda: RigidPD(pd, ts, V_m_max, paper.method),
         "ZVD shaper + servo": lambda: ShapedServo(
