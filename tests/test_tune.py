@@ -1,6 +1,7 @@
 """flexlink tune: reproducible search, the spillover check against python-control, the parameter map."""
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -8,6 +9,7 @@ import pytest
 from flexlink.analysis.robustness import stage2_sampled_spectral_radius
 from flexlink.config.model_file import motor_from_model, resolve_model
 from flexlink.control.paper import paper_controller_parameters
+from flexlink.tune.objective import evaluate
 from flexlink.tune.optimize import TuneSettings, tune
 from flexlink.tune.space import TuneSpace, scale_bandwidths
 from flexlink.tune.spillover import BrakedRig, stage2_spectral_radius
@@ -74,3 +76,46 @@ def test_settings_refuse_bad_budgets():
         TuneSettings(popsize=1)
     with pytest.raises(ValueError, match="seed"):
         TuneSettings(seed=-1)
+
+
+# a candidate found by a search that ran the truth rig with exact sensors: its switching
+# threshold mu (1.1 mV) lies below the noise the strain gauge and the encoder put on V_m
+NOISE_BLIND = {
+    "servo_dominant_pole_rad_s": 22.93,
+    "servo_fast_pole_rad_s": 922.9,
+    "servo_a2_share": 0.331,
+    "servo_a1_share": 0.9777,
+    "outer_Kc": 0.1969,
+    "outer_lambda": 11.93,
+    "kp": 11.13,
+    "filter_bandwidth_scale": 0.6944,
+    "switch_mu_V": 0.001115,
+    "switch_N": 2.0,
+    "switch_position_tol_rad": 0.0004126,
+    "switch_hold_s": 0.08622,
+    "reference_move_time_s": 0.4998,
+    "filter_gain_1": 2.112,
+    "filter_gain_2": 0.2287,
+    "filter_gain_3": 1.118,
+    "filter_gain_4": 0.2081,
+}
+
+
+def test_robust_set_holds_moves_payloads_between_the_extremes_and_noisy_truth_rigs(setup):
+    _, cases = setup
+    names = [c.name for c in cases]
+    assert names[:3] == ["nominal", "move x0.4", "move x2"]
+    assert {c.payload_factor for c in cases if not c.truth} == {1.0, 0.5, 0.75, 1.5, 2.0}
+    truth = [c for c in cases if c.truth]
+    assert sorted(c.payload_factor for c in truth) == [0.5, 1.0, 2.0]
+    assert all(c.sensors is not None and c.command_delay_samples == 1 for c in truth)
+
+
+def test_truth_cases_are_scored_with_their_sensors(setup):
+    space, cases = setup
+    truth = next(c for c in cases if c.truth)
+    blind = space.parameters(NOISE_BLIND)
+    noisy = evaluate([blind], [truth], 0.5, 10.0).settling_time_s[0, 0]
+    exact = evaluate([blind], [replace(truth, sensors=None)], 0.5, 10.0).settling_time_s[0, 0]
+    assert exact < 2.35
+    assert not noisy < 2 * exact  # nan (never settles) or far slower: the search now sees it

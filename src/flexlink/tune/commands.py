@@ -83,6 +83,12 @@ def _truth_check(cases, params: dict[str, ControllerParameters], step_rad: float
     return checks, runs
 
 
+def _seconds(t: float | None) -> str:
+    if t is None:
+        return f"not settled within {CHECK_DURATION_S:g} s"
+    return f"{t:.4g} s"
+
+
 def run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
@@ -147,7 +153,7 @@ def run(args: argparse.Namespace) -> int:
     t_ref = data["reference"]["settling_time_s"][0]
     print(
         f"tune: {result.n_simulations} simulations in {elapsed:.1f} s; nominal tip settling "
-        f"{report._num(t_new)} s (tuned) vs {report._num(t_ref)} s ({ref_name}); worst case / nominal "
+        f"{_seconds(t_new)} (tuned) vs {_seconds(t_ref)} ({ref_name}); worst case / nominal "
         f"{report._num(data['tuned']['worst_over_nominal'], 3)}; wrote {out}/controller.toml, tune.md, tune.json"
     )
     for k, ok in data["targets"].items():

@@ -49,8 +49,10 @@ def report_dict(result: TuneResult, checks: dict[str, dict[str, float]], elapsed
     t_ref = float(ref.settling_time_s[0, 0])
     ratio = worst_ratio(best.settling_time_s[0])
     targets = {
+        # a reference that does not settle within the run takes longer than the run
         "nominal_settling_at_most_half_of_reference": bool(
-            math.isfinite(t_best) and math.isfinite(t_ref) and t_best <= TARGET_RATIO * t_ref
+            math.isfinite(t_best)
+            and t_best <= TARGET_RATIO * (t_ref if math.isfinite(t_ref) else result.settings.duration_s)
         ),
         "peak_V_m_within_limit": bool(np.max(best.peak_V_m) <= result.best_parameters.V_m_max + 1e-9),
         "peak_V_p_within_limit": bool(np.max(best.peak_V_p) <= result.best_parameters.V_p_max + 1e-9),
