@@ -144,7 +144,8 @@ def test_setpoint_text_reads_a_bare_angle_and_negative_values() -> None:
 
 
 @pytest.mark.parametrize(
-    ("field", "value"), [("kp", -1.0), ("outer_Kc", 0.0), ("rule", "fast"), ("N", 0), ("truth_modes", 99)]
+    ("field", "value"),
+    [("kp", -1.0), ("outer_Kc", 0.0), ("rule", "fast"), ("N", 0), ("truth_modes", 99), ("move_time_s", -0.1)],
 )
 def test_bad_knobs_name_the_control(designer, field: str, value: object) -> None:
     with pytest.raises(ValueError, match=field):
@@ -174,7 +175,8 @@ def test_evaluate_matches_the_reference_simulation(designer) -> None:
 
 
 def test_saved_controller_loads_back_exactly(designer, tmp_path) -> None:
-    knobs = replace(designer.default_knobs(), kp=99.5, rule="paper", servo_dominant_pole_rad_s=11.0)
+    knobs = replace(designer.default_knobs(), kp=99.5, rule="paper", servo_dominant_pole_rad_s=11.0, move_time_s=0.4)
+    assert designer.parameters(knobs).reference.move_time_s == 0.4
     path = save_controller(designer, knobs, tmp_path / "sub" / "c.toml")
     assert load_controller_parameters(path) == designer.parameters(knobs)
 

@@ -33,6 +33,7 @@ from flexlink.control.parameters import (
     ControllerParameters,
     OuterLoopParameters,
     PiezoParameters,
+    ReferenceProfile,
 )
 from flexlink.design.outer import FIRST, Stage1Poles
 from flexlink.design.piezo import bandpass_bank, stage2_matrix
@@ -61,6 +62,8 @@ class Knobs:
     N: int = 10
     position_tol_rad: float = 5e-4
     hold_s: float = 0.1
+    move_time_s: float = 0.0
+    """Duration of the minimum-jerk reference move (0: a step, as in the paper)."""
     setpoints: str = "0:0.5"
     payload_scale: float = 1.0
     truth_modes: int = 12
@@ -90,8 +93,10 @@ class Knobs:
             raise ValueError(f"N must be a positive number of samples, got {self.N!r}")
         if int(self.truth_modes) != self.truth_modes or not 1 <= self.truth_modes <= 30:
             raise ValueError(f"truth_modes must be an integer from 1 to 30, got {self.truth_modes!r}")
-        if self.hold_s < 0:
-            raise ValueError(f"hold_s must be >= 0 seconds, got {self.hold_s!r}")
+        for name in ("hold_s", "move_time_s"):
+            value = float(getattr(self, name))
+            if not (math.isfinite(value) and value >= 0):
+                raise ValueError(f"{name} must be >= 0 seconds, got {getattr(self, name)!r}")
 
 
 @dataclass(frozen=True)
@@ -196,6 +201,7 @@ class LiveDesigner:
             N=sw.N,
             position_tol_rad=sw.position_tol_rad,
             hold_s=sw.hold_s,
+            move_time_s=p.reference.move_time_s,
             sample_time_s=p.sample_time_s,
         )
 
@@ -236,6 +242,7 @@ class LiveDesigner:
             piezo=piezo,
             switching=switching,
             sample_time_s=ts,
+            reference=ReferenceProfile(knobs.move_time_s),
         )
 
     # ---- views ------------------------------------------------------------------------------

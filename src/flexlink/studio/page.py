@@ -126,6 +126,13 @@ class StudioPage:
             name="tol",
         )
         self.w_hold = NumericInput(title="hold [s]", value=k.hold_s, mode="float", width=140, name="hold")
+        self.w_move = NumericInput(
+            title="reference move [s] (0: a step)",
+            value=k.move_time_s,
+            mode="float",
+            width=290,
+            name="move",
+        )
         self.w_sp = TextInput(
             title="set-points time_s:angle_rad",
             value=k.setpoints,
@@ -182,7 +189,17 @@ class StudioPage:
 
         for w in (self.w_servo, self.w_kc, self.w_lam, self.w_kp, self.w_bw, self.w_payload, self.w_modes):
             w.on_change("value", self._changed)
-        for w in (self.w_rule, self.w_mu, self.w_n, self.w_tol, self.w_hold, self.w_sp, self.w_dur, self.w_ts):
+        for w in (
+            self.w_rule,
+            self.w_mu,
+            self.w_n,
+            self.w_tol,
+            self.w_hold,
+            self.w_move,
+            self.w_sp,
+            self.w_dur,
+            self.w_ts,
+        ):
             w.on_change("value", self._changed)
         self.b_reset.on_click(self.reset)
         self.b_save.on_click(self.save)
@@ -201,6 +218,7 @@ class StudioPage:
             self.w_servo,
             self.w_kc,
             self.w_lam,
+            self.w_move,
             Div(text="<b>Stage 2</b>: filters (eqs. 18-19) and K_p", width=290),
             self.w_kp,
             self.w_bw,
@@ -245,6 +263,7 @@ class StudioPage:
             N=int(_number("N", self.w_n.value)),
             position_tol_rad=_number("position tol", self.w_tol.value) * 1e-3,
             hold_s=_number("hold", self.w_hold.value),
+            move_time_s=_number("reference move", self.w_move.value),
             setpoints=self.w_sp.value,
             payload_scale=float(self.w_payload.value),
             truth_modes=int(self.w_modes.value),
@@ -269,6 +288,7 @@ class StudioPage:
             self.w_rule.value = k.rule
             self.w_mu.value, self.w_n.value = k.mu_V, int(k.N)
             self.w_tol.value, self.w_hold.value = k.position_tol_rad * 1e3, k.hold_s
+            self.w_move.value = k.move_time_s
             self.w_ts.value = _ts_option(k.sample_time_s)
         finally:
             self._setting = False
