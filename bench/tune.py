@@ -30,6 +30,13 @@ def _timed(fn):
     return out, time.perf_counter() - w0, time.process_time() - c0
 
 
+def paper_tune_setup() -> tuple[TuneSpace, list]:
+    """The search space around the paper's configuration and the default robust set, on the paper's platform."""
+    ident, extras = resolve_model("paper")
+    reference = paper_controller_parameters(motor_from_model(ident, extras))
+    return TuneSpace(reference, ident.motor_gain, ident.motor_pole), robust_set(ident, extras)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seed", type=int, default=1)
@@ -38,10 +45,7 @@ def main() -> None:
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
 
-    ident, extras = resolve_model("paper")
-    reference = paper_controller_parameters(motor_from_model(ident, extras))
-    cases = robust_set(ident, extras)
-    space = TuneSpace(reference, ident.motor_gain, ident.motor_pole)
+    space, cases = paper_tune_setup()
     settings = TuneSettings(generations=args.generations, popsize=args.popsize, seed=args.seed)
     tune(space, cases[:1], TuneSettings(generations=1, popsize=2, duration_s=0.5))  # compile or load the kernel
     result, wall, cpu = _timed(lambda: tune(space, cases, settings))

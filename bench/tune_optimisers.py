@@ -16,13 +16,11 @@ import json
 import time
 
 import numpy as np
+from tune import paper_tune_setup  # bench/tune.py (this script's folder is on sys.path)
 
-from flexlink.config.model_file import motor_from_model, resolve_model
-from flexlink.control.paper import paper_controller_parameters
 from flexlink.tune.objective import braked_rigs, evaluate, scores
 from flexlink.tune.optimize import DEFAULT_GENERATIONS, DEFAULT_POPSIZE, TuneSettings, start_values, tune
 from flexlink.tune.space import TuneSpace
-from flexlink.tune.variants import robust_set
 
 STEP_RAD = 0.5
 DURATION_S = 10.0
@@ -102,11 +100,8 @@ def main() -> None:
     ap.add_argument("--seeds", default="1", help="comma-separated seeds")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
-    ident, extras = resolve_model("paper")
-    reference = paper_controller_parameters(motor_from_model(ident, extras))
-    cases = robust_set(ident, extras)
-    space = TuneSpace(reference, ident.motor_gain, ident.motor_pole)
-    rigs = braked_rigs(cases, reference.sample_time_s)
+    space, cases = paper_tune_setup()
+    rigs = braked_rigs(cases, space.reference.sample_time_s)
     Objective(space, cases[:1], rigs[:1])(space.reference_point())  # compile or load the kernel
     rows = []
     for seed in (int(s) for s in args.seeds.split(",")):
