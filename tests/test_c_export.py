@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from golden import closed_loop, replay_python
 
 from flexlink.control.controller import Measurement, TwoStageController
 from flexlink.control.paper import paper_controller_parameters
@@ -24,10 +25,8 @@ from flexlink.control.parameters import ReferenceProfile
 from flexlink.control.safety import RigReading, SafetyConfig
 from flexlink.control.supervisor import Stage
 from flexlink.export import commands, export_c
-from flexlink.model.platform import paper_platform
 from flexlink.runtime import fault_matrix as fm
 from flexlink.runtime import faults as fl
-from flexlink.sim.simulator import simulate
 
 CC = shutil.which("cc") or shutil.which("gcc") or shutil.which("clang")
 pytestmark = pytest.mark.skipif(CC is None, reason="no C compiler (cc, gcc or clang) on PATH: C export not compiled")
@@ -170,39 +169,6 @@ def lib_no_stage2(tmp_path_factory):
 
 
 # ---- golden vectors of the bare controller ----
-
-
-class Recording(TwoStageController):
-    """Logs the set-points the simulator gives, by sample."""
-
-    def __init__(self, *a, **kw):
-        super().__init__(*a, **kw)
-        self.k, self.events, self.measurements = 0, {}, []
-
-    def set_reference(self, theta):
-        self.events[self.k] = theta
-        super().set_reference(theta)
-
-    def step(self, m):
-        self.measurements.append(m)
-        self.k += 1
-        return super().step(m)
-
-
-def closed_loop(params, reference, duration_s, stage2_enabled=True):
-    ctrl = Recording(params, stage2_enabled)
-    res = simulate(paper_platform(), ctrl, reference, duration_s)
-    return ctrl.measurements, ctrl.events, res
-
-
-def replay_python(params, measurements, events, stage2_enabled=True):
-    ctrl = TwoStageController(params, stage2_enabled)
-    out = []
-    for k, m in enumerate(measurements):
-        if k in events:
-            ctrl.set_reference(events[k])
-        out.append(ctrl.step(m))
-    return out
 
 
 def replay_c(clib, measurements, events):

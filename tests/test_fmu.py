@@ -25,6 +25,7 @@ import pytest
 fmpy = pytest.importorskip("fmpy", reason="FMPy not installed (pip install -e '.[test]')")
 from fmpy.fmi1 import FMICallException  # noqa: E402
 from fmpy.validation import validate_fmu  # noqa: E402
+from golden import closed_loop, replay_python  # noqa: E402
 
 from flexlink.control.controller import TwoStageController  # noqa: E402
 from flexlink.control.paper import paper_controller_parameters  # noqa: E402
@@ -151,21 +152,6 @@ def test_the_fmu_is_built_from_the_exported_c(fmus, tmp_path):
 # ---- the controller FMU on golden measurement sequences ----
 
 
-class Recording(TwoStageController):
-    def __init__(self, *a, **kw):
-        super().__init__(*a, **kw)
-        self.k, self.events, self.measurements = 0, {}, []
-
-    def set_reference(self, theta):
-        self.events[self.k] = theta
-        super().set_reference(theta)
-
-    def step(self, m):
-        self.measurements.append(m)
-        self.k += 1
-        return super().step(m)
-
-
 @functools.cache
 def golden_move():
     """Measurements and set-point events of the closed-loop 0.5 rad move (6 s)."""
@@ -173,9 +159,8 @@ def golden_move():
 
 
 def golden(reference, duration_s, params=PARAMS):
-    rec = Recording(params)
-    simulate(paper_platform(), rec, reference, duration_s)
-    return rec.measurements, rec.events
+    measurements, events, _ = closed_loop(params, reference, duration_s)
+    return measurements, events
 
 
 def run_controller_fmu(fmu, measurements, events, extra=None, read_after_step=False):
@@ -196,17 +181,6 @@ def run_controller_fmu(fmu, measurements, events, extra=None, read_after_step=Fa
     return out
 
 
-def run_python(params, measurements, events):
-    ctrl = TwoStageController(params)
-    out = []
-    for k, m in enumerate(measurements):
-        if k in events:
-            ctrl.set_reference(events[k])
-        c = ctrl.step(m)
-        out.append((c.V_m, c.V_p, c.brake, int(c.stage)))
-    return out
-
-
 def assert_bit_identical(py, fmu_out):
     assert len(py) == len(fmu_out)
     assert np.array_equal(np.array([p[:2] for p in py]), np.array([f[:2] for f in fmu_out]))  # bit for bit
@@ -217,14 +191,14 @@ def assert_bit_identical(py, fmu_out):
 @pytest.mark.parametrize("read_after_step", [False, True], ids=["read-then-step", "step-then-read"])
 def test_controller_fmu_reproduces_the_python_controller_bit_for_bit(controller, read_after_step):
     meas, events = golden_move()
-    py = run_python(PARAMS, meas, events)
+    py = replay_python(PARAMS, meas, events)
     assert {Stage.STAGE1, Stage.BRAKE, Stage.STAGE2, Stage.DONE} <= {p[3] for p in py}
     assert_bit_identical(py, run_controller_fmu(controller, meas, events, read_after_step=read_after_step))
 
 
 def test_controller_fmu_set_point_changes_bit_for_bit(controller):
     meas, events = golden([(0.0, 0.5), (0.3, 0.45), (4.5, -0.2), (6.0, 0.1)], 7.0)
-    py = run_python(PARAMS, meas, events)
+    py = replay_python(PARAMS, meas, events)
     assert_bit_identical(py, run_controller_fmu(controller, meas, events))
 
 
@@ -234,7 +208,7 @@ def test_retuned_controller_fmu_matches_the_python_controller_with_those_values(
     meas, events = golden(0.5, 6.0, tuned)
     controller.set_real(kp=kp, V_m_max=1.0)
     assert controller.real("kp", "V_m_max") == [kp, 1.0]
-    py = run_python(tuned, meas, events)
+    py = replay_python(tuned, meas, events)
     assert max(abs(p[0]) for p in py) == 1.0  # the new limit is reached
     assert_bit_identical(py, run_controller_fmu(controller, meas, events))
     with pytest.raises(FMICallException):
@@ -437,4 +411,4 @@ def test_source_fmu_built_by_fmpy_is_bit_identical(tmp_path):
         got = run_controller_fmu(fmu, meas, events)
     finally:
         fmu.close()
-    assert_bit_identical(run_python(PARAMS, meas, events), got)
+    assert_bit_identical(replay_python(PARAMS, meas, events), got)
