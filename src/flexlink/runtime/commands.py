@@ -267,6 +267,24 @@ def _open_log(args: argparse.Namespace, columns, meta: dict[str, str]):
     return ExperimentLog(args.log, columns, args.flush_interval_s, metadata=meta)
 
 
+def _run_logged(run, args: argparse.Namespace, log):
+    """``run()`` at the requested real-time priority, the log closed whatever happens; prints the report."""
+    from flexlink.runtime.timing import set_realtime_priority
+
+    try:
+        set_realtime_priority(args.rt_priority)
+        report = run()
+    except ConnectionError as exc:
+        raise ValueError(str(exc)) from None
+    finally:
+        if log is not None and not log.closed:
+            log.close()
+    print(report.format(), flush=True)
+    if log is not None:
+        print(f"log: {args.log} ({log.rows_written} rows)", flush=True)
+    return report
+
+
 def _duration(args: argparse.Namespace, setpoints: SetPoints) -> float:
     if args.duration_s is None:
         from flexlink.sim.simulator import normalise_setpoints
@@ -280,7 +298,6 @@ def _duration(args: argparse.Namespace, setpoints: SetPoints) -> float:
 def run_run(args: argparse.Namespace) -> int:
     """``flexlink run``: the controller against a rig in real time; prints the run's report."""
     from flexlink.runtime.status import StatusLine
-    from flexlink.runtime.timing import set_realtime_priority
 
     setpoints = parse_setpoints(args.setpoints, args.model)
     duration_s = _duration(args, setpoints)
@@ -305,25 +322,20 @@ def run_run(args: argparse.Namespace) -> int:
                 "flexlink.sample_time_s": repr(params.sample_time_s)}  # fmt: skip
         log = _open_log(args, REMOTE_LOG_COLUMNS, meta)
         print(f"flexlink run: set-points to the rig-side loop on {args.rig} for {duration_s:g} s", flush=True)
-        try:
-            set_realtime_priority(args.rt_priority)
-            report = run_remote(link, params.sample_time_s, setpoints, duration_s, log, status,
-                                decimation=settings.telemetry_decimation)  # fmt: skip
-        except ConnectionError as exc:
-            raise ValueError(str(exc)) from None
-        finally:
-            if log is not None and not log.closed:
-                log.close()
-        print(report.format(), flush=True)
-        if log is not None:
-            print(f"log: {args.log} ({log.rows_written} rows)", flush=True)
+        report = _run_logged(
+            lambda: run_remote(
+                link, params.sample_time_s, setpoints, duration_s, log, status, decimation=settings.telemetry_decimation
+            ),
+            args,
+            log,
+        )
         return 0 if report.ok else 1
     return _run_host_loop(args, params, settings, setpoints, duration_s, status, label)
 
 
 def _run_host_loop(args, params, settings, setpoints, duration_s, status, label) -> int:
     from flexlink.runtime.adapters import SafetyController
-    from flexlink.runtime.timing import RealTimeClock, VirtualClock, set_realtime_priority
+    from flexlink.runtime.timing import RealTimeClock, VirtualClock
 
     ts = params.sample_time_s
     if args.rig == "sim":
@@ -351,17 +363,11 @@ def _run_host_loop(args, params, settings, setpoints, duration_s, status, label)
         f"flexlink run: safety-supervised two-stage controller ({label}) on {rig.describe()} for {duration_s:g} s",
         flush=True,
     )
-    try:
-        set_realtime_priority(args.rt_priority)
-        report = run_loop(rig, controller, setpoints, duration_s, clock, args.overrun, log, status, label=label)
-    except ConnectionError as exc:
-        raise ValueError(str(exc)) from None
-    finally:
-        if log is not None and not log.closed:
-            log.close()
-    print(report.format(), flush=True)
-    if args.log:
-        print(f"log: {args.log} ({log.rows_written} rows)", flush=True)
+    report = _run_logged(
+        lambda: run_loop(rig, controller, setpoints, duration_s, clock, args.overrun, log, status, label=label),
+        args,
+        log,
+    )
     return 1 if report.fault or report.interrupted or report.safe_stops else 0
 
 
