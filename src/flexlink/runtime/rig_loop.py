@@ -11,21 +11,12 @@ is never late for the controller.
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import NamedTuple
 
 from flexlink.control.controller import Measurement, TwoStageController
 from flexlink.control.parameters import ControllerParameters
 from flexlink.control.safety import RigReading, SafetyConfig, SafetySupervisor
 from flexlink.control.supervisor import Stage
-
-
-class LoopOutput(NamedTuple):
-    V_m: float
-    V_p: float
-    brake: bool
-    stage: int
-    fault: int
-    reaction: int
+from flexlink.runtime.adapters import CycleOutput
 
 
 class RigLoop:
@@ -47,12 +38,12 @@ class RigLoop:
     def set_reference(self, theta_t_ref_rad: float) -> None:
         self.supervisor.set_reference(theta_t_ref_rad)
 
-    def step(self, m: Measurement, t_s: float) -> LoopOutput:
+    def step(self, m: Measurement, t_s: float) -> CycleOutput:
         """One sample on the readings ``m`` sampled at ``t_s`` (the rig's clock)."""
         reading = RigReading.at(t_s, m.theta_m, m.gamma_coup, m.v_tip, bool(m.v_tip_valid))
         out = self.supervisor.step(reading, t_s)
         c = out.command
-        return LoopOutput(c.V_m, c.V_p, c.brake, int(c.stage), int(out.fault), int(out.reaction))
+        return CycleOutput(c.V_m, c.V_p, c.brake, int(c.stage), int(out.fault), int(out.reaction))
 
 
 RigLoopFactory = Callable[[], RigLoop]

@@ -23,7 +23,8 @@ from flexlink.control.parameters import ControllerParameters
 from flexlink.control.safety import SafetyConfig
 from flexlink.control.supervisor import Stage
 from flexlink.model.plant import FlexibleLinkPlant
-from flexlink.runtime.rig_loop import LoopOutput, RigLoop
+from flexlink.runtime.adapters import CycleOutput
+from flexlink.runtime.rig_loop import RigLoop
 
 CFLAGS = ["-std=c99", "-O2", "-ffp-contract=off", "-shared", "-fPIC"]
 SELF_CHECK_SAMPLES = 4000
@@ -76,7 +77,7 @@ class CRigLoop:
     def set_reference(self, theta_t_ref_rad: float) -> None:
         self.lib.flexlink_set_reference(self.state, float(theta_t_ref_rad))
 
-    def step(self, m: Measurement, t_s: float) -> LoopOutput:
+    def step(self, m: Measurement, t_s: float) -> CycleOutput:
         r = self.reading
         r.theta_m, r.gamma_coup, r.v_tip = m.theta_m, m.gamma_coup, m.v_tip
         r.theta_m_t_s = r.gamma_coup_t_s = r.v_tip_t_s = t_s
@@ -85,7 +86,7 @@ class CRigLoop:
         self.lib.flexlink_step(self.state, self._reading_p, t_s, self._output_p)
         o = self.output
         c = o.command
-        return LoopOutput(c.V_m, c.V_p, bool(c.brake), c.stage, o.fault, o.reaction)
+        return CycleOutput(c.V_m, c.V_p, bool(c.brake), c.stage, o.fault, o.reaction)
 
 
 def _compiler() -> str:
