@@ -144,7 +144,7 @@ def compile_case(
         ctrl=(fc.sos, fc.ctrl_f, fc.ctrl_i),
         state=(fc.sos_state, fc.window, fc.state_f, fc.state_i),
         schedule=flatten.setpoint_arrays(run.setpoints),
-        sensor=flatten.flat_sensors(sensors, run.n_samples),
+        sensor=flatten.flat_sensors(sensors.params if type(sensors) is TruthSensors else None, run.n_samples),
         x=np.ascontiguousarray(run.x),
         n_samples=run.n_samples,
         delay=int(command_delay_samples),
@@ -285,11 +285,9 @@ def flatten_batch(
                 f"sensors[{i}]: a batch runs None (ideal sensors with the plant's field of view) or "
                 f"TruthSensors, got {type(sensor).__name__}; use flexlink.simulate for other sensor models"
             )
-    # one row per distinct sensor model: ideal sensors share row 0, TruthSensors by their parameters
+    # one row per distinct sensor model: TruthSensors by their parameters, ideal sensors (None) share one
     sensor_keys = [sensor.params if type(sensor) is TruthSensors else None for sensor in sensor_list]
-    distinct_keys = list(dict.fromkeys(sensor_keys, None))
-    if None not in distinct_keys:
-        distinct_keys.insert(0, None)
+    distinct_keys = list(dict.fromkeys(sensor_keys))
     sensor_idx = np.array([distinct_keys.index(key) for key in sensor_keys], dtype=np.int64)
 
     plant_objs, plant_idx = _distinct(plant_list)
@@ -304,7 +302,7 @@ def flatten_batch(
             raise ValueError(f"references[{i}]: {exc}") from exc
     samples_per_ctrl = np.array([round(duration_s / c.sample_time_s) + 1 for c in ctrl_objs], dtype=np.int64)
     n_noise = int(samples_per_ctrl.max())
-    flat_sensors = [flatten.flat_sensors(None if key is None else TruthSensors(key), n_noise) for key in distinct_keys]
+    flat_sensors = [flatten.flat_sensors(key, n_noise) for key in distinct_keys]
     return flatten.flat_batch(
         plant_objs,
         flat_ctrls,
@@ -378,7 +376,8 @@ def simulate_batch(
     threads run chunks of ``chunk_size`` cases; the kernel releases the GIL) or
     ``"processes"`` (``n_workers`` forked processes; not for programs whose other threads
     hold locks). Memory without series is a few hundred bytes per case; with
-    ``return_series`` it is ``88 * n_samples`` bytes per case.
+    ``return_series`` it is ``88 * n_samples`` bytes per case, and each distinct
+    ``TruthSensors`` (by its parameters, the seed included) adds ``16 * n_samples`` bytes of noise.
 
     Propagators are computed in the kernel (``kernel.dyadic_propagators``, within about
     1e-14 of ``HybridStepper``'s), so results match ``simulate`` + ``run_metrics`` to

@@ -24,6 +24,7 @@ from flexlink.control.blocks import SecondOrderSection
 from flexlink.control.controller import ControllerState, TwoStageController
 from flexlink.control.supervisor import Stage, SupervisorState
 from flexlink.model.plant import FlexibleLinkPlant
+from flexlink.model.sensors import SensorParameters, noise_sequence
 from flexlink.sim import kernel as K
 from flexlink.sim import propagators
 
@@ -260,17 +261,14 @@ def plant_parameters(plants: Sequence[FlexibleLinkPlant]) -> tuple[np.ndarray, n
     return n_modes, model, np.ascontiguousarray(modal), plant_f
 
 
-def flat_sensors(sensors: object, n_samples: int) -> tuple[np.ndarray, np.ndarray]:
-    """``(sensor_f, noise)`` of ``kernel.run_case`` for ``None``/``IdealSensors`` or ``TruthSensors``.
+def flat_sensors(p: SensorParameters | None, n_samples: int) -> tuple[np.ndarray, np.ndarray]:
+    """``(sensor_f, noise)`` of ``kernel.run_case``: ``TruthSensors(p)``, or ideal sensors for ``None``.
 
     Ideal sensors give ``SN_ON = 0`` and a 1-sample placeholder for the noise.
     """
-    from flexlink.model.sensors import TruthSensors, noise_sequence
-
     sensor_f = np.zeros(K.SN_SIZE)
-    if type(sensors) is not TruthSensors:
+    if p is None:
         return sensor_f, np.zeros((1, 2))
-    p = sensors.params
     sensor_f[K.SN_ON] = 1.0
     sensor_f[K.SN_ENC_STEP] = p.encoder_step_rad
     sensor_f[K.SN_OFFSET] = p.strain_offset_N_m

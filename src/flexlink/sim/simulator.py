@@ -20,6 +20,7 @@ import numpy as np
 
 from flexlink.control.controller import Measurement, TwoStageController
 from flexlink.model.plant import FlexibleLinkPlant
+from flexlink.model.sensors import TruthSensors
 from flexlink.sim.propagators import row_sums
 from flexlink.sim.result import RunRecord, SimulationResult
 from flexlink.sim.stepper import STUCK, HybridStepper
@@ -110,8 +111,6 @@ def prepare_run(
 
 def kernel_unsupported(controller: object, stepper: object, sensors: object) -> str | None:
     """Why the compiled kernel cannot run these arguments, or ``None`` if it can."""
-    from flexlink.model.sensors import TruthSensors
-
     if sensors is not None and type(sensors) not in (IdealSensors, TruthSensors):
         return f"the sensor model {type(sensors).__name__} is not compiled (only IdealSensors and TruthSensors are)"
     if type(controller) is not TwoStageController:
