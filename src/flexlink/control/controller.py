@@ -9,7 +9,7 @@ what the C export translates. Its state lives in ``ControllerState`` (``snapshot
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import NamedTuple
 
 from flexlink.control.blocks import ZERO_STATE, State2
@@ -61,15 +61,8 @@ class ControllerState:
     """Stage-1 samples into the reference profile (stops counting at its end)."""
 
     def copy(self) -> ControllerState:
-        return ControllerState(
-            self.stage1,
-            self.stage2,
-            self.supervisor.copy(),
-            self.reference_rad,
-            self.new_reference,
-            self.reference_start_rad,
-            self.profile_samples,
-        )
+        """Every field kept; the supervisor's mutable state copied (the block states are tuples)."""
+        return replace(self, supervisor=self.supervisor.copy())
 
 
 def _clip(value: float, limit: float) -> float:
